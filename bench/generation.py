@@ -1,0 +1,148 @@
+"""Demonstration-generation speed: demos/s with 1 and 2 workers, and the bare-physics floor.
+
+Bare physics = each demo's own physics alone: the joint targets and grasps it commanded,
+replayed through the same number of ``stepSimulation`` calls, with no IK, no recording, no
+primitives and no file I/O (world rebuilding is not counted; generation pays for it).
+Prints a Markdown table of medians over
+``--repeats`` runs; ratios are taken within the same repeat so machine noise cancels.
+
+    .venv/bin/python bench/generation.py --task table_lift --demos 100 --repeats 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hdril.data.generate import GenerateRequest, GeneratorSpec, generate
+from hdril.sim.episode import DemoGenerator, Episode
+from hdril.sim.robot import PandaArm
+from hdril.sim.seeding import demo_rng
+
+
+class CommandLog:
+    """Records the joint targets each arm is sent, so the same episode can be re-stepped."""
+
+    def __init__(self, generator: DemoGenerator) -> None:
+        self.targets: list[list[np.ndarray]] = [[], []]
+        for arm, panda in enumerate(generator.scene.arms):
+            self._wrap(panda, arm)
+
+    def _wrap(self, panda: PandaArm, arm: int) -> None:
+        original = panda.command_joints
+
+        def logged(targets: np.ndarray) -> None:
+            self.targets[arm].append(np.array(targets))
+            original(targets)
+
+        panda.command_joints = logged  # type: ignore[method-assign]
+
+
+def episode_and_commands(generator: DemoGenerator, seed: int, index: int):
+    """Run one demo in-process (no file), returning it, its wall time and its joint targets."""
+    scene = generator.scene
+    original_rebuild = scene.rebuild
+    log: list[CommandLog] = []
+
+    def rebuild() -> None:
+        original_rebuild()
+        log.append(CommandLog(generator))
+
+    scene.rebuild = rebuild  # type: ignore[method-assign]
+    start = time.perf_counter()
+    try:
+        episode = generator.run(seed, "train", index, 0)
+    finally:
+        scene.rebuild = original_rebuild  # type: ignore[method-assign]
+    seconds = time.perf_counter() - start
+    # the first command per arm is the home pose sent while loading
+    targets = np.stack([np.stack(t[1:]) for t in log[-1].targets], axis=1)
+    return episode, seconds, targets
+
+
+def bare_physics_seconds(
+    generator: DemoGenerator, episode: Episode, targets: np.ndarray, seed: int, index: int
+) -> float:
+    """The same episode's physics alone: its joint targets and grasps replayed, no IK, no
+    recording, no primitives, no file; only the stepping (and the motor calls) is timed."""
+    scene, task = generator.scene, generator.task
+    scene.rebuild()
+    task.build(scene)
+    task.setup(scene, task.sample_parameters(demo_rng(seed, "train", index, 0)))
+    table = task.object_bodies()[0]
+    start = time.perf_counter()
+    for tick in range(targets.shape[0]):
+        for arm, panda in enumerate(scene.arms):
+            closed = bool(episode.gripper_closed[tick, arm])
+            panda.command_joints(targets[tick, arm])
+            panda.command_fingers(closed=closed)
+            if not closed:
+                scene.release(arm)
+        scene.step()
+        for arm in (0, 1):
+            if episode.gripper_closed[tick, arm]:
+                scene.try_attach(arm, table)
+    return time.perf_counter() - start
+
+
+def end_to_end_seconds(task: str, demos: int, workers: int, seed: int) -> tuple[float, int]:
+    with tempfile.TemporaryDirectory() as tmp:
+        request = GenerateRequest(
+            GeneratorSpec(task), "train", demos, Path(tmp) / "bench.h5", seed, workers
+        )
+        start = time.perf_counter()
+        result = generate(request)
+        return time.perf_counter() - start, result.attempts
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="table_lift")
+    parser.add_argument("--demos", type=int, default=100)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--target", type=int, default=2500, help="demos to project a time for")
+    args = parser.parse_args()
+
+    generator = DemoGenerator(args.task)
+    rows: dict[str, list[float]] = {}
+    for repeat in range(args.repeats):
+        seed = 1000 + repeat
+        total = bare = 0.0
+        for index in range(args.demos):
+            episode, seconds, targets = episode_and_commands(generator, seed, index)
+            total += seconds
+            bare += bare_physics_seconds(generator, episode, targets, seed, index)
+        rows.setdefault("bare physics s/demo", []).append(bare / args.demos)
+        rows.setdefault("in-process generation s/demo", []).append(total / args.demos)
+        rows.setdefault("generation / bare physics", []).append(total / bare)
+        for workers in args.workers:
+            seconds, attempts = end_to_end_seconds(args.task, args.demos, workers, seed)
+            rows.setdefault(f"`hdril generate` {workers} worker(s): demos/s", []).append(
+                args.demos / seconds
+            )
+            rows.setdefault(
+                f"`hdril generate` {workers} worker(s): min for {args.target} demos", []
+            ).append(args.target * seconds / args.demos / 60)
+            rows.setdefault(f"expert success, {workers} worker(s)", []).append(
+                args.demos / attempts
+            )
+    generator.close()
+    print(f"task {args.task}, {args.demos} demos x {args.repeats} repeats")
+    print()
+    print("| measure | median | all runs |")
+    print("|---|---|---|")
+    for name, values in rows.items():
+        runs = ", ".join(f"{v:.3f}" for v in values)
+        print(f"| {name} | {statistics.median(values):.3f} | {runs} |")
+    print()
+    print(f"numpy {np.__version__}")
+
+
+if __name__ == "__main__":
+    main()

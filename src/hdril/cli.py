@@ -1,0 +1,312 @@
+"""The ``hdril`` command: data generation, dataset tools and pictures.
+
+Each sub-command is a thin layer over a library function; errors in the user's input surface as
+one ``hdril: error: ...`` line and exit status 2 (1 for a dataset that fails validation).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from hdril.errors import HdrilError
+
+
+def _load_yaml(path: Path) -> dict[str, Any]:
+    import yaml
+
+    if not path.is_file():
+        raise HdrilError(f"{path}: no such config file")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise HdrilError(f"{path}: invalid YAML ({exc})") from None
+    if not isinstance(data, dict):
+        raise HdrilError(f"{path}: expected a mapping with task_config / physics / rig")
+    unknown = sorted(set(data) - {"task_config", "physics", "rig"})
+    if unknown:
+        raise HdrilError(f"{path}: unknown section(s) {', '.join(unknown)}")
+    return data
+
+
+# -- generate ---------------------------------------------------------------------------------
+def cmd_generate(args: argparse.Namespace) -> int:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from hdril.data.generate import GenerateRequest, GeneratorSpec, generate, parse_shard
+
+    config = _load_yaml(Path(args.config)) if args.config else {}
+    rig = dict(config.get("rig", {}))
+    if args.grasp_mode:
+        rig["grasp_mode"] = args.grasp_mode
+    spec = GeneratorSpec(args.task, config.get("task_config", {}), config.get("physics", {}), rig)
+    request = GenerateRequest(
+        spec=spec,
+        split=args.split,
+        demos=args.demos,
+        out=Path(args.out),
+        seed=args.seed,
+        workers=args.workers,
+        shard=parse_shard(args.shard),
+        max_attempts=args.max_attempts,
+        overwrite=args.overwrite,
+    )
+    columns = (
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("success {task.fields[rate]}"),
+        TextColumn("{task.fields[speed]}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    )
+    progress = Progress(*columns, disable=args.quiet, transient=False)
+    bar = progress.add_task(f"{args.task}/{args.split}", total=None, rate="-", speed="-")
+    import time
+
+    started = time.perf_counter()
+    first_done: list[int] = []
+
+    def report(done: int, total: int, attempts: int, successes: int) -> None:
+        if not first_done:
+            first_done.append(done)
+        elapsed = time.perf_counter() - started
+        made = done - first_done[0]
+        speed = f"{made / elapsed:.2f} demos/s" if made and elapsed > 0 else "-"
+        rate = f"{100 * successes / attempts:.1f}%" if attempts else "-"
+        progress.update(bar, completed=done, total=total, rate=rate, speed=speed)
+
+    try:
+        with progress:
+            result = generate(request, report)
+    except KeyboardInterrupt:
+        print(
+            f"interrupted: {request.out} keeps every demo written so far; run the same "
+            "command again to finish it",
+            file=sys.stderr,
+        )
+        return 130
+    print(
+        f"{result.path}: wrote {result.written} demos ({result.total_demos} in file) in "
+        f"{result.seconds:.1f} s; {result.attempts} attempts, expert success "
+        f"{100 * result.success_rate:.1f}%"
+        if result.written
+        else f"{result.path}: already complete ({result.total_demos} demos), nothing to do"
+    )
+    return 0
+
+
+# -- dataset ----------------------------------------------------------------------------------
+def cmd_info(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from hdril.data.reader import DemoDataset
+
+    console = Console()
+    for path in args.paths:
+        ds = DemoDataset(path)
+        m = ds.meta
+        arrays = ds.load(("parameters",))
+        table = Table(title=str(path), show_header=False, title_justify="left")
+        table.add_column("field", style="bold")
+        table.add_column("value")
+        k, n = m.shard
+        shard = f" (shard {k}/{n})" if n > 1 else ""
+        physics = m.generator_config["physics"]
+        rows = [
+            ("task / split", f"{m.task} / {m.split}"),
+            ("demos", f"{m.num_demos} of {m.target_demos}{shard}"),
+            ("expert attempts", f"{m.attempts} ({100 * m.success_rate():.1f}% succeeded)"),
+            ("root seed", str(m.root_seed)),
+            ("ticks x features", f"{m.num_ticks} x {m.num_features}"),
+            ("entities", ", ".join(m.entity_names)),
+            (
+                "primitives",
+                ", ".join(f"{p}:{t}" for p, t in zip(m.primitive_names, m.primitive_ticks)),
+            ),
+            ("phases", ", ".join(m.phase_names)),
+            ("grasp mode", str(m.generator_config["rig"]["grasp_mode"])),
+            (
+                "tick",
+                f"{physics['substeps']} x {physics['time_step']} s",
+            ),
+            ("format / code", f"v{m.format_version} / {m.code_version}"),
+            ("file size", f"{Path(path).stat().st_size / 1e6:.1f} MB"),
+        ]
+        for name, value in rows:
+            table.add_row(name, value)
+        if len(arrays):
+            for j, name in enumerate(m.parameter_names):
+                column = arrays.parameters[:, j]
+                table.add_row(f"  {name}", f"{column.min():+.4f} .. {column.max():+.4f}")
+        console.print(table)
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from hdril.data.reader import validate_dataset
+
+    status = 0
+    for path in args.paths:
+        meta, problems = validate_dataset(path)
+        if problems:
+            status = 1
+            for problem in problems:
+                print(f"{path}: {problem}", file=sys.stderr)
+        else:
+            print(f"{path}: ok ({meta.num_demos} demos of {meta.task}/{meta.split})")
+    return status
+
+
+def cmd_merge(args: argparse.Namespace) -> int:
+    from hdril.data.merge import merge_datasets
+
+    meta = merge_datasets(
+        [Path(p) for p in args.shards], Path(args.out), allow_incomplete=args.allow_incomplete
+    )
+    print(f"{args.out}: {meta.num_demos} demos merged from {len(args.shards)} files")
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from hdril.data.replay import resimulate
+
+    result = resimulate(Path(args.path), args.demo)
+    verdict = "identical" if result.max_abs_difference == 0.0 else "DIFFERENT"
+    print(
+        f"{args.path} demo {args.demo} (index {result.index}, attempt {result.attempt}): "
+        f"re-simulated states {verdict} (max |difference| {result.max_abs_difference:.3g})"
+    )
+    return 0 if result.max_abs_difference <= args.tolerance else 1
+
+
+# -- pictures ---------------------------------------------------------------------------------
+def cmd_render(args: argparse.Namespace) -> int:
+    from hdril.data.replay import render_demo
+    from hdril.sim.render import Camera
+
+    camera = Camera(width=args.width, height=args.height)
+    out = render_demo(Path(args.dataset), args.demo, Path(args.out), camera=camera, fps=args.fps)
+    print(f"{out}: wrote GIF of demo {args.demo}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from hdril.data.reader import DemoDataset
+    from hdril.data.replay import select_demo
+    from hdril.report.plots import plot_demo_trajectories
+
+    ds = DemoDataset(args.dataset)
+    demo = select_demo(ds, args.demo)
+    title = f"{ds.meta.task} {ds.meta.split} demo {args.demo} (index {int(demo['index'])})"
+    out = plot_demo_trajectories(ds.meta, demo["states"], Path(args.out), title=title)
+    print(f"{out}: wrote trajectory plot of demo {args.demo}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from hdril import __version__
+    from hdril.sim.seeding import SPLITS
+    from hdril.sim.tasks import TASKS
+
+    parser = argparse.ArgumentParser(
+        prog="hdril",
+        description=__doc__.splitlines()[0],
+        epilog="Training: hdril fit|validate|test|predict -c CONFIG.yaml (LightningCLI).",
+    )
+    parser.add_argument("--version", action="version", version=f"hdril {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    g = sub.add_parser("generate", help="simulate seeded expert demonstrations into a dataset")
+    g.add_argument("--task", required=True, choices=sorted(TASKS))
+    g.add_argument("--split", required=True, choices=list(SPLITS))
+    g.add_argument("--demos", type=int, required=True, help="demos in the split (all shards)")
+    g.add_argument("--out", required=True, help="dataset file (.h5); resumed if it exists")
+    g.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    g.add_argument("--workers", type=int, default=1, help="simulator processes (default 1)")
+    g.add_argument("--shard", default="1/1", help="K/N: generate the K-th of N disjoint shares")
+    g.add_argument("--grasp-mode", choices=("constraint", "friction"), default=None)
+    g.add_argument("--config", help="YAML with task_config / physics / rig overrides")
+    g.add_argument("--max-attempts", type=int, default=25, help="per demo before giving up")
+    g.add_argument("--overwrite", action="store_true", help="replace an existing, different file")
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
+    g.set_defaults(func=cmd_generate)
+
+    d = sub.add_parser("dataset", help="inspect, check, merge and re-simulate dataset files")
+    dsub = d.add_subparsers(dest="dataset_command", required=True, metavar="ACTION")
+    info = dsub.add_parser("info", help="summary table of one or more files")
+    info.add_argument("paths", nargs="+")
+    info.set_defaults(func=cmd_info)
+    val = dsub.add_parser("validate", help="check layout, counts and every demo")
+    val.add_argument("paths", nargs="+")
+    val.set_defaults(func=cmd_validate)
+    merge = dsub.add_parser("merge", help="join shard files into one dataset")
+    merge.add_argument("shards", nargs="+")
+    merge.add_argument("--out", required=True)
+    merge.add_argument("--allow-incomplete", action="store_true")
+    merge.set_defaults(func=cmd_merge)
+    replay = dsub.add_parser("replay", help="re-simulate one demo from its seed and compare")
+    replay.add_argument("path")
+    replay.add_argument("--demo", type=int, default=0, help="position in index order")
+    replay.add_argument("--tolerance", type=float, default=0.0)
+    replay.set_defaults(func=cmd_replay)
+
+    r = sub.add_parser("render", help="GIF of a stored demo (tiny renderer, headless)")
+    r.add_argument("--dataset", required=True)
+    r.add_argument("--demo", type=int, default=0, help="position in index order")
+    r.add_argument("--out", required=True)
+    r.add_argument("--fps", type=float, default=10.0)
+    r.add_argument("--width", type=int, default=320)
+    r.add_argument("--height", type=int, default=240)
+    r.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("plot", help="PNG of one demo's state trajectories")
+    p.add_argument("--dataset", required=True)
+    p.add_argument("--demo", type=int, default=0)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_plot)
+    return parser
+
+
+LIGHTNING_COMMANDS = ("fit", "validate", "test", "predict")
+
+
+def _run_lightning(argv: list[str]) -> int:
+    try:
+        from hdril.lightning_cli import main as lightning_main
+    except ImportError as exc:
+        raise HdrilError(f"training commands are unavailable: {exc}") from None
+    return int(lightning_main(argv) or 0)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in LIGHTNING_COMMANDS:
+        try:
+            return _run_lightning(argv)
+        except HdrilError as exc:
+            print(f"hdril: error: {exc}", file=sys.stderr)
+            return 2
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except HdrilError as exc:
+        print(f"hdril: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,292 @@
+"""Parallel, seeded, resumable demonstration generation into a dataset file.
+
+Worker processes each own one simulator; the parent process is the only writer and appends each
+demo the moment it arrives. Demo ``i`` of a split is simulated from the seed spawned from
+(root seed, split, i, attempt); a failed attempt is counted, recorded and retried with the next
+attempt number, so the same command always produces the same demos, whatever the worker count.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hdril.data.reader import check_header
+from hdril.data.schema import FORMAT_VERSION, DatasetMeta, code_version, config_fingerprint
+from hdril.data.writer import DatasetWriter
+from hdril.errors import HdrilError
+from hdril.sim.episode import DemoGenerator, Episode
+from hdril.sim.scene import PhysicsConfig, RigConfig
+from hdril.sim.seeding import demo_seed_value, split_code
+from hdril.sim.tasks import TASKS, build_config, task_class
+
+
+@dataclass(frozen=True)
+class GeneratorSpec:
+    """Everything that determines the simulated demos (and must match when resuming/merging)."""
+
+    task: str
+    task_config: dict[str, Any] = field(default_factory=dict)
+    physics: dict[str, Any] = field(default_factory=dict)
+    rig: dict[str, Any] = field(default_factory=dict)
+
+    def resolved(self) -> dict[str, Any]:
+        """The full config with every default filled in, as stored in the dataset."""
+        task_cls = task_class(self.task)
+        task_cfg = build_config(TASKS[self.task][1], self.task_config)
+        return _plain(
+            {
+                "task": task_cls.name,
+                "task_config": dataclasses.asdict(task_cfg),
+                "physics": dataclasses.asdict(build_config(PhysicsConfig, self.physics)),
+                "rig": dataclasses.asdict(build_config(RigConfig, self.rig)),
+            }
+        )
+
+    @classmethod
+    def from_resolved(cls, config: dict[str, Any]) -> GeneratorSpec:
+        return cls(config["task"], config["task_config"], config["physics"], config["rig"])
+
+    def make_generator(self, *, visual: bool = False) -> DemoGenerator:
+        return DemoGenerator(
+            self.task,
+            self.task_config,
+            build_config(PhysicsConfig, self.physics),
+            build_config(RigConfig, self.rig),
+            visual=visual,
+        )
+
+
+def _plain(value: Any) -> Any:
+    """JSON-friendly copy: tuples to lists, enums to their values."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, Enum):
+        return value.value
+    return value
+
+
+@dataclass(frozen=True)
+class GenerateRequest:
+    spec: GeneratorSpec
+    split: str
+    demos: int
+    out: Path
+    seed: int = 0
+    workers: int = 1
+    shard: tuple[int, int] = (1, 1)
+    max_attempts: int = 25
+    overwrite: bool = False
+
+
+@dataclass
+class GenerateResult:
+    path: Path
+    written: int
+    attempts: int
+    successes: int
+    seconds: float
+    total_demos: int
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.attempts if self.attempts else float("nan")
+
+
+@dataclass
+class DemoOutcome:
+    """A worker's answer for one demo index: the successful episode and the failures before."""
+
+    index: int
+    attempt: int
+    seed: int
+    episode: Episode
+    failures: list[tuple[int, int, str]]
+
+
+def parse_shard(text: str) -> tuple[int, int]:
+    """'K/N' with 1 <= K <= N, e.g. '2/4' is the second of four shards."""
+    try:
+        k_text, n_text = text.split("/")
+        k, n = int(k_text), int(n_text)
+    except ValueError:
+        raise HdrilError(f"--shard must look like K/N (e.g. 1/4), got {text!r}") from None
+    if not 1 <= k <= n:
+        raise HdrilError(f"--shard {text}: need 1 <= K <= N")
+    return k, n
+
+
+# -- worker side ------------------------------------------------------------------------------
+_worker: DemoGenerator | None = None
+_worker_job: tuple[int, str, int] | None = None
+
+
+def _init_worker(spec: GeneratorSpec, seed: int, split: str, max_attempts: int) -> None:
+    global _worker, _worker_job
+    _worker = spec.make_generator()
+    _worker_job = (seed, split, max_attempts)
+
+
+def simulate_demo(
+    generator: DemoGenerator, seed: int, split: str, index: int, max_attempts: int
+) -> DemoOutcome:
+    failures: list[tuple[int, int, str]] = []
+    for attempt in range(max_attempts):
+        episode = generator.run(seed, split, index, attempt)
+        if episode.success:
+            return DemoOutcome(
+                index, attempt, demo_seed_value(seed, split, index, attempt), episode, failures
+            )
+        failures.append((index, attempt, episode.reason))
+    reasons = "; ".join(r for _, _, r in failures[-3:])
+    raise HdrilError(
+        f"demo {index}: the expert failed {max_attempts} attempts in a row ({reasons}); "
+        "the task configuration is probably unreachable"
+    )
+
+
+def _work(index: int) -> DemoOutcome:
+    assert _worker is not None and _worker_job is not None
+    seed, split, max_attempts = _worker_job
+    return simulate_demo(_worker, seed, split, index, max_attempts)
+
+
+def _outcomes(request: GenerateRequest, missing: list[int]) -> Iterator[DemoOutcome]:
+    if request.workers <= 1:
+        generator = request.spec.make_generator()
+        try:
+            for index in missing:
+                yield simulate_demo(
+                    generator, request.seed, request.split, index, request.max_attempts
+                )
+        finally:
+            generator.close()
+        return
+    context = multiprocessing.get_context("spawn")
+    initargs = (request.spec, request.seed, request.split, request.max_attempts)
+    with context.Pool(request.workers, initializer=_init_worker, initargs=initargs) as pool:
+        yield from pool.imap_unordered(_work, missing, chunksize=1)
+
+
+# -- parent side ------------------------------------------------------------------------------
+def demo_record(outcome: DemoOutcome) -> dict[str, Any]:
+    e = outcome.episode
+    return {
+        "states": e.states,
+        "primitive": e.primitive,
+        "phase": e.phase,
+        "gripper_closed": e.gripper_closed,
+        "joint_positions": e.joint_positions,
+        "ik_targets": e.ik_targets,
+        "parameters": e.parameters,
+        "index": outcome.index,
+        "attempt": outcome.attempt,
+        "seed": np.uint64(outcome.seed),
+    }
+
+
+def new_meta(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetMeta:
+    task = task_class(request.spec.task)
+    return DatasetMeta(
+        format_version=FORMAT_VERSION,
+        task=task.name,
+        split=request.split,
+        root_seed=request.seed,
+        target_demos=request.demos,
+        shard=request.shard,
+        feature_names=task.feature_names(),
+        entity_names=task.entity_names(),
+        primitive_names=task.primitive_names,
+        primitive_ticks=task.primitive_ticks,
+        phase_names=task.phase_names,
+        primitive_phases=task.primitive_phases,
+        parameter_names=task.parameter_names,
+        generator_config=resolved,
+        code_version=code_version(),
+        num_demos=0,
+        attempts=0,
+        successes=0,
+    )
+
+
+def _open_writer(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetWriter:
+    path = request.out
+    if path.exists() and request.overwrite:
+        path.unlink()
+    if not path.exists():
+        return DatasetWriter.create(path, new_meta(request, resolved))
+    meta = check_header(path)
+    mismatches = [
+        name
+        for name, mine, theirs in (
+            ("task", request.spec.task, meta.task),
+            ("split", request.split, meta.split),
+            ("seed", request.seed, meta.root_seed),
+            ("shard", tuple(request.shard), tuple(meta.shard)),
+            (
+                "generator config",
+                config_fingerprint(resolved),
+                config_fingerprint(meta.generator_config),
+            ),
+        )
+        if mine != theirs
+    ]
+    if mismatches:
+        raise HdrilError(
+            f"{path} exists with a different {', '.join(mismatches)}; it was left untouched. "
+            "Choose another --out, or pass --overwrite to replace it"
+        )
+    writer = DatasetWriter.resume(path)
+    if request.demos > writer.meta.target_demos:
+        writer.set_target_demos(request.demos)
+    return writer
+
+
+ProgressFn = Callable[[int, int, int, int], None]  # done, total, attempts, successes
+
+
+def generate(request: GenerateRequest, progress: ProgressFn | None = None) -> GenerateResult:
+    """Fill ``request.out`` with the missing demos of its shard; returns what was done."""
+    split_code(request.split)
+    if request.demos < 1:
+        raise HdrilError(f"--demos must be at least 1, got {request.demos}")
+    if request.workers < 1:
+        raise HdrilError(f"--workers must be at least 1, got {request.workers}")
+    if request.seed < 0:
+        raise HdrilError(f"--seed must be non-negative, got {request.seed}")
+    try:
+        resolved = request.spec.resolved()
+    except (TypeError, ValueError) as exc:
+        raise HdrilError(f"bad generator configuration: {exc}") from None
+    start = time.perf_counter()
+    with _open_writer(request, resolved) as writer:
+        planned = np.arange(request.shard[0] - 1, request.demos, request.shard[1])
+        missing = np.setdiff1d(planned, writer.present_indices()).tolist()
+        total = len(planned)
+        done = total - len(missing)
+        attempts0, successes0 = writer.meta.attempts, writer.meta.successes
+        if progress:
+            progress(done, total, writer.meta.attempts, writer.meta.successes)
+        for outcome in _outcomes(request, missing):
+            writer.append(demo_record(outcome), outcome.failures)
+            done += 1
+            if progress:
+                progress(done, total, writer.meta.attempts, writer.meta.successes)
+        return GenerateResult(
+            path=request.out,
+            written=len(missing),
+            attempts=writer.meta.attempts - attempts0,
+            successes=writer.meta.successes - successes0,
+            seconds=time.perf_counter() - start,
+            total_demos=writer.meta.num_demos,
+        )

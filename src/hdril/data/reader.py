@@ -1,0 +1,236 @@
+"""Reading and checking dataset files; returns numpy arrays sorted by demo index.
+
+Every way a file can be wrong (missing, not HDF5, not ours, another format version, truncated,
+rows inconsistent with the header) is reported as a ``DatasetError`` naming the file and the
+problem, so the CLI can print one line instead of a traceback.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from hdril.data.schema import (
+    DEMO_FIELDS,
+    FAILURE_FIELDS,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    DatasetMeta,
+    meta_from_attrs,
+)
+from hdril.errors import DatasetError
+
+
+@contextmanager
+def _open(path: Path) -> Iterator[h5py.File]:
+    if not path.exists():
+        raise DatasetError(f"{path}: no such file")
+    if path.is_dir():
+        raise DatasetError(f"{path}: is a directory, not a dataset file")
+    try:
+        if not h5py.is_hdf5(path):
+            raise DatasetError(f"{path}: not an HDF5 file")
+        handle = h5py.File(path, "r")
+    except DatasetError:
+        raise
+    except OSError as exc:
+        reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
+        raise DatasetError(f"{path}: truncated or corrupt HDF5 file ({reason})") from None
+    try:
+        yield handle
+    finally:
+        handle.close()
+
+
+def _read_meta(path: Path, handle: h5py.File) -> DatasetMeta:
+    attrs = handle.attrs
+    if attrs.get("format") != FORMAT_NAME:
+        raise DatasetError(f"{path}: an HDF5 file, but not an hdril dataset (no format tag)")
+    version = attrs.get("format_version")
+    if version is None or int(version) != FORMAT_VERSION:
+        raise DatasetError(
+            f"{path}: dataset format version {version}, this hdril reads version "
+            f"{FORMAT_VERSION}; regenerate it or use a matching hdril"
+        )
+    try:
+        return meta_from_attrs(attrs)
+    except KeyError as exc:
+        raise DatasetError(f"{path}: missing file attribute {exc.args[0]!r}") from None
+    except (ValueError, TypeError) as exc:
+        raise DatasetError(f"{path}: unreadable file attribute ({exc})") from None
+
+
+def check_header(path: str | Path) -> DatasetMeta:
+    """Open, check format and version, and return the metadata; raises ``DatasetError``."""
+    path = Path(path)
+    with _open(path) as handle:
+        return _read_meta(path, handle)
+
+
+@dataclass
+class DemoArrays:
+    """All committed demos of a file, sorted by demo index (axis 0 is the demo)."""
+
+    states: np.ndarray  # (N, T, F)
+    primitive: np.ndarray  # (N, T)
+    phase: np.ndarray  # (N, T)
+    gripper_closed: np.ndarray  # (N, T, 2)
+    joint_positions: np.ndarray  # (N, T, 2, 9)
+    ik_targets: np.ndarray  # (N, T, 2, 7)
+    parameters: np.ndarray  # (N, P)
+    index: np.ndarray  # (N,)
+    attempt: np.ndarray  # (N,)
+    seed: np.ndarray  # (N,)
+
+    def __len__(self) -> int:
+        return int(self.index.shape[0])
+
+    def demo(self, k: int) -> dict[str, np.ndarray]:
+        """The k-th demo (in index order) as a dict of arrays."""
+        return {name: getattr(self, name)[k] for name in self.__dataclass_fields__}
+
+
+class DemoDataset:
+    """A dataset file: metadata on open, arrays on ``load``."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.meta = check_header(self.path)
+
+    def __len__(self) -> int:
+        return self.meta.num_demos
+
+    def load(self, fields: tuple[str, ...] | None = None) -> DemoArrays:
+        """Read committed rows of every field (or only ``fields``; others come back empty)."""
+        wanted = set(fields or [f.name for f in DEMO_FIELDS]) | {"index"}
+        n = self.meta.num_demos
+        data: dict[str, np.ndarray] = {}
+        with _open(self.path) as handle:
+            demos = _group(self.path, handle, "demos")
+            for field in DEMO_FIELDS:
+                if field.name not in wanted:
+                    data[field.name] = np.empty((0,))
+                    continue
+                dataset = _dataset(self.path, demos, field.name)
+                if dataset.shape[0] < n:
+                    raise DatasetError(
+                        f"{self.path}: demos/{field.name} has {dataset.shape[0]} rows but "
+                        f"num_demos is {n}: truncated or inconsistent file"
+                    )
+                data[field.name] = dataset[:n]
+        order = np.argsort(data["index"], kind="stable")
+        for name, values in data.items():
+            if values.shape[0] == n and n:
+                data[name] = values[order]
+        return DemoArrays(**data)
+
+    def failures(self) -> list[tuple[int, int, str]]:
+        with _open(self.path) as handle:
+            group = _group(self.path, handle, "failures")
+            rows = self.meta.attempts - self.meta.successes
+            columns = [_dataset(self.path, group, f.name)[:rows] for f in FAILURE_FIELDS]
+        reasons = [r.decode() if isinstance(r, bytes) else str(r) for r in columns[2]]
+        return list(zip(columns[0].tolist(), columns[1].tolist(), reasons))
+
+
+def _group(path: Path, handle: h5py.File, name: str) -> h5py.Group:
+    group = handle.get(name)
+    if not isinstance(group, h5py.Group):
+        raise DatasetError(f"{path}: missing group '/{name}'")
+    return group
+
+
+def _dataset(path: Path, group: h5py.Group, name: str) -> h5py.Dataset:
+    dataset = group.get(name)
+    if not isinstance(dataset, h5py.Dataset):
+        raise DatasetError(f"{path}: missing dataset '{group.name}/{name}'")
+    return dataset
+
+
+def open_dataset(path: str | Path) -> DemoDataset:
+    return DemoDataset(path)
+
+
+def validate_dataset(path: str | Path) -> tuple[DatasetMeta, list[str]]:
+    """Check a whole file; returns its metadata and a list of problems (empty when valid).
+
+    Header problems (missing, foreign, wrong version) raise ``DatasetError`` straight away.
+    """
+    dataset = DemoDataset(path)
+    meta = dataset.meta
+    problems: list[str] = []
+    dims = meta.dims()
+    with _open(dataset.path) as handle:
+        for group_name, fields, rows in (
+            ("demos", DEMO_FIELDS, meta.num_demos),
+            ("failures", FAILURE_FIELDS, meta.attempts - meta.successes),
+        ):
+            group = handle.get(group_name)
+            if not isinstance(group, h5py.Group):
+                problems.append(f"missing group '/{group_name}'")
+                continue
+            for field in fields:
+                ds = group.get(field.name)
+                if not isinstance(ds, h5py.Dataset):
+                    problems.append(f"missing dataset '/{group_name}/{field.name}'")
+                    continue
+                expected = tuple(dims[s] if isinstance(s, str) else s for s in field.shape)
+                if ds.shape[1:] != expected:
+                    problems.append(
+                        f"/{group_name}/{field.name} has shape {ds.shape[1:]} per row, "
+                        f"expected {expected}"
+                    )
+                if ds.shape[0] < rows:
+                    problems.append(
+                        f"/{group_name}/{field.name} has {ds.shape[0]} rows, the header "
+                        f"records {rows}: truncated demo"
+                    )
+    if problems:
+        return meta, problems
+    if meta.successes != meta.num_demos or meta.attempts < meta.successes:
+        problems.append(
+            f"counts disagree: {meta.num_demos} demos, {meta.successes} successes, "
+            f"{meta.attempts} attempts"
+        )
+    if meta.num_ticks != sum(meta.primitive_ticks) or len(meta.primitive_phases) != len(
+        meta.primitive_names
+    ):
+        problems.append("primitive layout attributes disagree with each other")
+    arrays = dataset.load()
+    problems += _check_arrays(meta, arrays)
+    return meta, problems
+
+
+def _check_arrays(meta: DatasetMeta, arrays: DemoArrays) -> list[str]:
+    problems: list[str] = []
+    index = arrays.index
+    unique, counts = np.unique(index, return_counts=True)
+    if np.any(counts > 1):
+        problems.append(f"duplicate demo indices: {unique[counts > 1][:5].tolist()}")
+    outside = np.setdiff1d(unique, meta.planned_indices())
+    if outside.size:
+        problems.append(f"demo indices outside this file's share: {outside[:5].tolist()}")
+    finite = np.isfinite(arrays.states).all(axis=(1, 2))
+    if not finite.all():
+        problems.append(f"non-finite states in demos {index[~finite][:5].tolist()}")
+    quats = arrays.states.reshape(len(arrays), meta.num_ticks, -1, 7)[..., 3:]
+    norm_error = np.abs(np.linalg.norm(quats, axis=-1) - 1.0).max(axis=(1, 2), initial=0.0)
+    bad = norm_error > 1e-3
+    if bad.any():
+        problems.append(f"non-unit quaternions in demos {index[bad][:5].tolist()}")
+    expected_primitive = np.repeat(np.arange(len(meta.primitive_ticks)), meta.primitive_ticks)
+    wrong = (arrays.primitive != expected_primitive).any(axis=1)
+    if wrong.any():
+        problems.append(f"primitive ids off the layout in demos {index[wrong][:5].tolist()}")
+    expected_phase = np.asarray(meta.primitive_phases)[expected_primitive]
+    wrong = (arrays.phase != expected_phase).any(axis=1)
+    if wrong.any():
+        problems.append(f"phase ids off the layout in demos {index[wrong][:5].tolist()}")
+    if not np.isin(arrays.gripper_closed, (0, 1)).all():
+        problems.append("gripper_closed holds values other than 0 and 1")
+    return problems

@@ -1,0 +1,61 @@
+"""Seeing and re-checking stored demos: GIF playback and re-simulation from the stored seed."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hdril.data.generate import GeneratorSpec
+from hdril.data.reader import DemoDataset
+from hdril.errors import DatasetError
+from hdril.sim.render import Camera
+from hdril.sim.replay import playback_frames
+
+
+def select_demo(dataset: DemoDataset, k: int) -> dict[str, np.ndarray]:
+    n = len(dataset)
+    if not 0 <= k < n:
+        raise DatasetError(f"{dataset.path}: no demo {k}; it holds demos 0..{n - 1}")
+    return dataset.load().demo(k)
+
+
+def render_demo(
+    path: Path, k: int, out: Path, *, camera: Camera | None = None, fps: float = 10.0
+) -> Path:
+    import imageio.v3 as iio
+
+    dataset = DemoDataset(path)
+    demo = select_demo(dataset, k)
+    spec = GeneratorSpec.from_resolved(dataset.meta.generator_config)
+    generator = spec.make_generator(visual=True)
+    try:
+        frames = list(playback_frames(generator, demo["states"], demo["joint_positions"], camera))
+    finally:
+        generator.close()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(out, np.stack(frames), duration=1000.0 / fps, loop=0)
+    return out
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    index: int
+    attempt: int
+    max_abs_difference: float
+
+
+def resimulate(path: Path, k: int) -> ReplayResult:
+    """Run demo ``k`` again from (root seed, split, index, attempt) and compare its states."""
+    dataset = DemoDataset(path)
+    demo = select_demo(dataset, k)
+    meta = dataset.meta
+    generator = GeneratorSpec.from_resolved(meta.generator_config).make_generator()
+    try:
+        index, attempt = int(demo["index"]), int(demo["attempt"])
+        episode = generator.run(meta.root_seed, meta.split, index, attempt)
+    finally:
+        generator.close()
+    difference = float(np.max(np.abs(episode.states - demo["states"])))
+    return ReplayResult(index, attempt, difference)

@@ -1,0 +1,57 @@
+"""Matplotlib figures of demonstrations."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from hdril.data.schema import DatasetMeta
+
+COMPONENTS = ("x", "y", "z", "qx", "qy", "qz", "qw")
+
+
+def plot_demo_trajectories(
+    meta: DatasetMeta, states: np.ndarray, out: Path, *, title: str | None = None
+) -> Path:
+    """Every state feature against time, one row per entity, primitive boundaries marked."""
+    entities = meta.entity_names
+    seconds = float(meta.generator_config["physics"]["time_step"]) * int(
+        meta.generator_config["physics"]["substeps"]
+    )
+    t = np.arange(states.shape[0]) * seconds
+    fig, axes = plt.subplots(
+        len(entities), 2, figsize=(12, 2.4 * len(entities)), sharex=True, squeeze=False
+    )
+    boundaries = np.cumsum(meta.primitive_ticks)[:-1] * seconds
+    starts = np.concatenate([[0.0], boundaries])
+    for row, entity in enumerate(entities):
+        block = states[:, 7 * row : 7 * row + 7]
+        pos_ax, quat_ax = axes[row]
+        for c in range(3):
+            pos_ax.plot(t, block[:, c], label=COMPONENTS[c])
+        for c in range(3, 7):
+            quat_ax.plot(t, block[:, c], label=COMPONENTS[c])
+        pos_ax.set_ylabel(f"{entity}\nposition (m)")
+        quat_ax.set_ylabel("quaternion")
+        for ax in (pos_ax, quat_ax):
+            for b in boundaries:
+                ax.axvline(b, color="0.6", lw=0.8, ls="--")
+            ax.legend(loc="upper right", fontsize=7, ncol=4)
+            ax.grid(alpha=0.3)
+    for ax in axes[0]:
+        ymax = ax.get_ylim()[1]
+        for s, name in zip(starts, meta.primitive_names):
+            ax.text(s + 0.02, ymax, name, fontsize=7, va="bottom")
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle(title or f"{meta.task}: one demonstration", y=1.0)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return out

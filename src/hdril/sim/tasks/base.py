@@ -1,0 +1,102 @@
+"""What a task is: its scene objects, randomised start, scripted expert and success test.
+
+Adding a task means one module defining a ``Task`` subclass and registering it in
+``hdril.sim.tasks``; the episode runner, the dataset and the CLI read everything else (feature
+names, primitive names and lengths, phases) from the class.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from hdril.sim.primitives import TOP_DOWN, Primitive
+from hdril.sim.scene import BimanualScene
+
+POSE_COMPONENTS = ("x", "y", "z", "qx", "qy", "qz", "qw")
+GRIPPER_NAMES = ("right_gripper", "left_gripper")
+
+
+@dataclass(frozen=True)
+class Success:
+    ok: bool
+    reason: str
+
+
+class Task(ABC):
+    """A bimanual task with a fixed sequence of named primitives of fixed lengths."""
+
+    name: ClassVar[str]
+    object_names: ClassVar[tuple[str, ...]]
+    primitive_names: ClassVar[tuple[str, ...]]
+    primitive_ticks: ClassVar[tuple[int, ...]]
+    phase_names: ClassVar[tuple[str, ...]]
+    primitive_phases: ClassVar[tuple[int, ...]]  # phase index of each primitive
+    parameter_names: ClassVar[tuple[str, ...]]  # per-demo sampled values, start offsets first
+
+    def __init__(self, config: Any) -> None:
+        self.config = config
+
+    # -- layout, derived from the class attributes ---------------------------------------------
+    @classmethod
+    def entity_names(cls) -> tuple[str, ...]:
+        return (*GRIPPER_NAMES, *cls.object_names)
+
+    @classmethod
+    def feature_names(cls) -> tuple[str, ...]:
+        return tuple(f"{e}.{c}" for e in cls.entity_names() for c in POSE_COMPONENTS)
+
+    @classmethod
+    def num_ticks(cls) -> int:
+        return sum(cls.primitive_ticks)
+
+    @classmethod
+    def tick_primitives(cls) -> np.ndarray:
+        return np.repeat(np.arange(len(cls.primitive_ticks)), cls.primitive_ticks).astype(np.int8)
+
+    @classmethod
+    def tick_phases(cls) -> np.ndarray:
+        return np.asarray(cls.primitive_phases, dtype=np.int8)[cls.tick_primitives()]
+
+    def describe(self) -> dict[str, Any]:
+        """Everything needed to regenerate the data, for the dataset's metadata."""
+        return {"task": self.name, "config": asdict(self.config)}
+
+    # -- behaviour -------------------------------------------------------------------------
+    @abstractmethod
+    def build(self, scene: BimanualScene) -> None:
+        """Create the task's bodies in the scene (once per process)."""
+
+    @abstractmethod
+    def object_bodies(self) -> tuple[int, ...]:
+        """Body ids in ``object_names`` order."""
+
+    @abstractmethod
+    def sample_parameters(self, rng: np.random.Generator) -> np.ndarray:
+        """One value per ``parameter_names`` entry: start offsets and expert noise."""
+
+    @abstractmethod
+    def setup(self, scene: BimanualScene, parameters: np.ndarray) -> None:
+        """Put the objects at the start given by ``parameters`` (after the scene reset)."""
+
+    @abstractmethod
+    def primitives(self, scene: BimanualScene, parameters: np.ndarray) -> list[Primitive]:
+        """The scripted expert as primitives whose names and lengths match the class layout."""
+
+    @abstractmethod
+    def check_success(self, scene: BimanualScene) -> Success:
+        """The task's own outcome test on the scene's current state."""
+
+    @property
+    def action_noise(self) -> float:
+        """Standard deviation (m) of the Gaussian added to each commanded grasp-link position."""
+        return float(getattr(self.config, "action_noise", 0.0))
+
+    @property
+    def reference_orientations(self) -> np.ndarray:
+        """Per entity, the quaternion whose hemisphere recorded quaternions are flipped into."""
+        refs = [TOP_DOWN, TOP_DOWN] + [np.array([0.0, 0.0, 0.0, 1.0])] * len(self.object_names)
+        return np.stack(refs)
