@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -43,7 +44,13 @@ def cmd_generate(args: argparse.Namespace) -> int:
         TimeRemainingColumn,
     )
 
-    from hdril.data.generate import GenerateRequest, GeneratorSpec, generate, parse_shard
+    from hdril.data.generate import (
+        GenerateRequest,
+        GeneratorSpec,
+        check_request,
+        generate,
+        parse_shard,
+    )
 
     config = _load_yaml(Path(args.config)) if args.config else {}
     rig = dict(config.get("rig", {}))
@@ -61,6 +68,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
         max_attempts=args.max_attempts,
         overwrite=args.overwrite,
     )
+    check_request(request)
     columns = (
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -73,8 +81,6 @@ def cmd_generate(args: argparse.Namespace) -> int:
     )
     progress = Progress(*columns, disable=args.quiet, transient=False)
     bar = progress.add_task(f"{args.task}/{args.split}", total=None, rate="-", speed="-")
-    import time
-
     started = time.perf_counter()
     first_done: list[int] = []
 

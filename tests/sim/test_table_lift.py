@@ -10,7 +10,7 @@ import pytest
 
 from hdril.sim.episode import DemoGenerator, read_state
 from hdril.sim.geometry import yaw_quaternion
-from hdril.sim.scene import LEFT, RIGHT, RigConfig
+from hdril.sim.scene import LEFT, RIGHT, PhysicsConfig, RigConfig
 from hdril.sim.tasks import get_task, task_class
 from hdril.sim.tasks.table_lift import TableLiftTask
 
@@ -160,6 +160,12 @@ def test_bad_task_configuration_is_named() -> None:
         get_task("table_lift", {"lift_hieght": 0.2})
     with pytest.raises(ValueError, match="grasp_mode 'glue'"):
         RigConfig(grasp_mode="glue")
+    with pytest.raises(ValueError, match="start_dy range"):
+        get_task("table_lift", {"start_dy": [0.3, -0.3]})
+    with pytest.raises(ValueError, match="lift_height"):
+        get_task("table_lift", {"lift_height": 0.05})
+    with pytest.raises(ValueError, match="substeps must be at least 1"):
+        PhysicsConfig(substeps=0)
 
 
 def test_simulator_does_not_import_torch() -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
+import signal
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -20,7 +21,13 @@ from typing import Any
 import numpy as np
 
 from hdril.data.reader import check_header
-from hdril.data.schema import FORMAT_VERSION, DatasetMeta, code_version, config_fingerprint
+from hdril.data.schema import (
+    FORMAT_VERSION,
+    DatasetMeta,
+    code_version,
+    config_fingerprint,
+    planned_indices,
+)
 from hdril.data.writer import DatasetWriter
 from hdril.errors import HdrilError
 from hdril.sim.episode import DemoGenerator, Episode
@@ -133,6 +140,7 @@ _worker_job: tuple[int, str, int] | None = None
 
 def _init_worker(spec: GeneratorSpec, seed: int, split: str, max_attempts: int) -> None:
     global _worker, _worker_job
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     _worker = spec.make_generator()
     _worker_job = (seed, split, max_attempts)
 
@@ -255,22 +263,32 @@ def _open_writer(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetW
 ProgressFn = Callable[[int, int, int, int], None]  # done, total, attempts, successes
 
 
-def generate(request: GenerateRequest, progress: ProgressFn | None = None) -> GenerateResult:
-    """Fill ``request.out`` with the missing demos of its shard; returns what was done."""
-    split_code(request.split)
+def check_request(request: GenerateRequest) -> dict[str, Any]:
+    """Validate arguments and config before any work; returns the resolved generator config."""
+    try:
+        split_code(request.split)
+    except ValueError as exc:
+        raise HdrilError(str(exc)) from None
     if request.demos < 1:
         raise HdrilError(f"--demos must be at least 1, got {request.demos}")
     if request.workers < 1:
         raise HdrilError(f"--workers must be at least 1, got {request.workers}")
     if request.seed < 0:
         raise HdrilError(f"--seed must be non-negative, got {request.seed}")
+    if request.max_attempts < 1:
+        raise HdrilError(f"--max-attempts must be at least 1, got {request.max_attempts}")
     try:
-        resolved = request.spec.resolved()
+        return request.spec.resolved()
     except (TypeError, ValueError) as exc:
         raise HdrilError(f"bad generator configuration: {exc}") from None
+
+
+def generate(request: GenerateRequest, progress: ProgressFn | None = None) -> GenerateResult:
+    """Fill ``request.out`` with the missing demos of its shard; returns what was done."""
+    resolved = check_request(request)
     start = time.perf_counter()
     with _open_writer(request, resolved) as writer:
-        planned = np.arange(request.shard[0] - 1, request.demos, request.shard[1])
+        planned = planned_indices(request.demos, request.shard)
         missing = np.setdiff1d(planned, writer.present_indices()).tolist()
         total = len(planned)
         done = total - len(missing)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -51,15 +52,7 @@ def merge_datasets(
             f"(missing e.g. {missing[:5].tolist()}); finish the shards or pass --allow-incomplete"
         )
     order = np.argsort(index, kind="stable")
-    merged = DatasetMeta(
-        **{
-            **first.__dict__,
-            "shard": (1, 1),
-            "num_demos": 0,
-            "attempts": 0,
-            "successes": 0,
-        }
-    )
+    merged = dataclasses.replace(first, shard=(1, 1), num_demos=0, attempts=0, successes=0)
     failures_by_index: dict[int, list[tuple[int, int, str]]] = {}
     for ds in datasets:
         for row in ds.failures():

@@ -88,11 +88,16 @@ class DatasetMeta:
 
     def planned_indices(self) -> np.ndarray:
         """Demo indices this file is meant to hold (its shard of the split)."""
-        k, n = self.shard
-        return np.arange(k - 1, self.target_demos, n, dtype=np.int64)
+        return planned_indices(self.target_demos, self.shard)
 
     def success_rate(self) -> float:
         return self.successes / self.attempts if self.attempts else float("nan")
+
+
+def planned_indices(target_demos: int, shard: tuple[int, int]) -> np.ndarray:
+    """Indices of shard (K, N) among ``target_demos``: K-1, K-1+N, K-1+2N, ..."""
+    k, n = shard
+    return np.arange(k - 1, target_demos, n, dtype=np.int64)
 
 
 JSON_ATTRS = (

@@ -7,6 +7,7 @@ most the demos that were not yet appended.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -14,6 +15,7 @@ from types import TracebackType
 import h5py
 import numpy as np
 
+from hdril.data.reader import check_header
 from hdril.data.schema import (
     DEMO_FIELDS,
     FAILURE_FIELDS,
@@ -75,8 +77,6 @@ class DatasetWriter:
     @classmethod
     def resume(cls, path: str | Path) -> DatasetWriter:
         """Open an existing file for appending, dropping rows of an interrupted append."""
-        from hdril.data.reader import check_header
-
         path = Path(path)
         check_header(path)
         handle = h5py.File(path, "r+")
@@ -135,8 +135,7 @@ class DatasetWriter:
         self._file.flush()
 
     def _set_meta(self, **changes: int) -> None:
-        values = {**self.meta.__dict__, **changes}
-        self.meta = DatasetMeta(**values)
+        self.meta = dataclasses.replace(self.meta, **changes)
 
     def close(self) -> None:
         if self._file.id.valid:

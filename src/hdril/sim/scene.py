@@ -42,6 +42,13 @@ class PhysicsConfig:
     solver_iterations: int = 30
     gravity: float = -9.81
 
+    def __post_init__(self) -> None:
+        if not self.time_step > 0.0:
+            raise ValueError(f"time_step must be positive, got {self.time_step}")
+        for name in ("substeps", "solver_iterations"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+
     @property
     def tick_seconds(self) -> float:
         return self.time_step * self.substeps
@@ -59,6 +66,8 @@ class RigConfig:
     grasp_max_force: float = 500.0
 
     def __post_init__(self) -> None:
+        if self.ik_iterations < 1 or self.finger_force <= 0 or self.grasp_max_force <= 0:
+            raise ValueError("ik_iterations, finger_force and grasp_max_force must be positive")
         try:
             mode = GraspMode(self.grasp_mode)
         except ValueError:

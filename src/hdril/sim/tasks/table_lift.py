@@ -50,6 +50,22 @@ class TableLiftConfig:
     success_max_tilt: float = math.radians(5.0)
     success_max_speed: float = 0.05
 
+    def __post_init__(self) -> None:
+        for name in ("start_dx", "start_dy", "start_yaw"):
+            low, high = getattr(self, name)
+            if low > high:
+                raise ValueError(f"{name} range ({low}, {high}) has low > high")
+        for name in ("grasp_height_noise", "place_noise", "action_noise", "move_clearance"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be non-negative, got {getattr(self, name)}")
+        if self.lift_height <= self.platform.top_height:
+            raise ValueError(
+                f"lift_height {self.lift_height} must exceed the platform height "
+                f"{self.platform.top_height} or the table hits the platform"
+            )
+        if not 0 <= self.release_ticks < 12:
+            raise ValueError(f"release_ticks must be in [0, 12), got {self.release_ticks}")
+
 
 class TableLiftTask(Task):
     name: ClassVar[str] = "table_lift"
