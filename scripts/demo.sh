@@ -1,25 +1,33 @@
 #!/usr/bin/env bash
-# The whole pipeline that exists so far, at a small scale: simulate seeded table-lift
-# demonstrations into train/test datasets, summarise and validate them, and draw one demo.
+# The whole pipeline that exists so far, at a small scale: simulate seeded demonstrations of
+# both tasks into train/test datasets, summarise and validate them, and draw one demo of each.
 set -euo pipefail
 HDRIL=${HDRIL:-.venv/bin/hdril}
 DEMO_DIR=${DEMO_DIR:-runs/demo}
 WORKERS=${WORKERS:-2}
 DATA="$DEMO_DIR/data/table_lift"
+PEG="$DEMO_DIR/data/peg_in_hole"
 
 echo "== 1. generate demonstrations (re-running resumes; finished files are kept)"
 "$HDRIL" generate --task table_lift --split train --demos 40 --workers "$WORKERS" --seed 0 \
     --out "$DATA/train.h5"
 "$HDRIL" generate --task table_lift --split test --demos 10 --workers "$WORKERS" --seed 0 \
     --out "$DATA/test.h5"
+"$HDRIL" generate --task peg_in_hole --split train --demos 8 --workers "$WORKERS" --seed 0 \
+    --out "$PEG/train.h5"
+"$HDRIL" generate --task peg_in_hole --split test --demos 4 --workers "$WORKERS" --seed 0 \
+    --out "$PEG/test.h5"
 
 echo "== 2. what is in them"
-"$HDRIL" dataset info "$DATA/train.h5" "$DATA/test.h5"
-"$HDRIL" dataset validate "$DATA/train.h5" "$DATA/test.h5"
+"$HDRIL" dataset info "$DATA/train.h5" "$PEG/train.h5"
+"$HDRIL" dataset validate "$DATA/train.h5" "$DATA/test.h5" "$PEG/train.h5" "$PEG/test.h5"
 "$HDRIL" dataset replay "$DATA/train.h5" --demo 0
+"$HDRIL" dataset replay "$PEG/train.h5" --demo 0
 
 echo "== 3. see one demonstration"
 "$HDRIL" render --dataset "$DATA/train.h5" --demo 0 --out "$DEMO_DIR/table_lift_demo0.gif"
 "$HDRIL" plot --dataset "$DATA/train.h5" --demo 0 --out "$DEMO_DIR/table_lift_demo0.png"
+"$HDRIL" render --dataset "$PEG/train.h5" --demo 0 --out "$DEMO_DIR/peg_in_hole_demo0.gif"
+"$HDRIL" plot --dataset "$PEG/train.h5" --demo 0 --out "$DEMO_DIR/peg_in_hole_demo0.png"
 
 echo "== done: outputs in $DEMO_DIR"

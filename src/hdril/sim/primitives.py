@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -64,7 +64,6 @@ class EpisodeContext:
     commanded: list[ArmTarget]
     home: list[ArmTarget]
     carry: Carry | None = None
-    notes: dict[str, float] = field(default_factory=dict)
 
 
 class Primitive:
@@ -283,6 +282,8 @@ class CarryEach(Primitive):
         super().__init__(name, ticks)
         if not bodies:
             raise ValueError(f"primitive {name!r} needs at least one (arm, body) pair")
+        if not 0 <= release_ticks < ticks:
+            raise ValueError(f"primitive {name!r}: release_ticks must be in [0, {ticks})")
         self.bodies = dict(bodies)
         self.goals = goals
         self.release_ticks = release_ticks
@@ -309,7 +310,7 @@ class CarryEach(Primitive):
         for arm, body in self.bodies.items():
             start, goal = self._starts[arm], self._goals[arm]
             position = lerp(start.position, goal.position, s)
-            turn = yaw_quaternion(start.yaw + (goal.yaw - start.yaw) * s)
+            turn = yaw_quaternion(start.yaw + math.remainder(goal.yaw - start.yaw, math.tau) * s)
             offset, orientation = self._offsets[arm]
             out[arm] = ArmTarget(
                 position + rotate(turn, offset),

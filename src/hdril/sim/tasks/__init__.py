@@ -7,10 +7,12 @@ import typing
 from typing import Any
 
 from hdril.sim.tasks.base import Success, Task
+from hdril.sim.tasks.peg_in_hole import PegInHoleConfig, PegInHoleTask
 from hdril.sim.tasks.table_lift import TableLiftConfig, TableLiftTask
 
 TASKS: dict[str, tuple[type[Task], type]] = {
     TableLiftTask.name: (TableLiftTask, TableLiftConfig),
+    PegInHoleTask.name: (PegInHoleTask, PegInHoleConfig),
 }
 
 
