@@ -144,8 +144,11 @@ def test_shards_are_disjoint_and_merge_into_the_unsharded_file(tmp_path: Path, t
 def test_merge_refuses_shards_of_different_generators(tmp_path: Path):
     a, b = tmp_path / "a.h5", tmp_path / "b.h5"
     generate(request(a, 2, shard=(1, 2)))
-    generate(GenerateRequest(GeneratorSpec("table_lift", {"lift_height": 0.2}), "train", 2, b,
-                             shard=(2, 2)))
+    generate(
+        GenerateRequest(
+            GeneratorSpec("table_lift", {"lift_height": 0.2}), "train", 2, b, shard=(2, 2)
+        )
+    )
     with pytest.raises(HdrilError, match="different generator config"):
         merge_datasets([a, b], tmp_path / "m.h5")
     c = tmp_path / "c.h5"
@@ -170,8 +173,9 @@ def test_bad_generation_arguments_are_named(tmp_path: Path, kwargs, message) -> 
 
 
 def test_bad_generator_config_is_named(tmp_path: Path) -> None:
-    bad = GenerateRequest(GeneratorSpec("table_lift", {"lift_hieght": 1}), "train", 2,
-                          tmp_path / "x.h5")
+    bad = GenerateRequest(
+        GeneratorSpec("table_lift", {"lift_hieght": 1}), "train", 2, tmp_path / "x.h5"
+    )
     with pytest.raises(HdrilError, match="lift_hieght"):
         generate(bad)
     with pytest.raises(HdrilError, match="K/N"):
