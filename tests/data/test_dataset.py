@@ -72,3 +72,14 @@ def test_arrays_are_sorted_by_index_whatever_the_write_order(tmp_path: Path, tab
     b = DemoDataset(shuffled).load()
     np.testing.assert_array_equal(a.states, b.states)
     np.testing.assert_array_equal(b.index, np.arange(8))
+
+
+def test_task_physics_defaults_are_recorded_and_overridable() -> None:
+    from hdril.data.generate import GeneratorSpec
+
+    peg = GeneratorSpec("peg_in_hole").resolved()["physics"]
+    assert (peg["time_step"], peg["substeps"]) == (0.02, 5)
+    table = GeneratorSpec("table_lift").resolved()["physics"]
+    assert (table["time_step"], table["substeps"]) == (0.01, 10)
+    custom = GeneratorSpec("peg_in_hole", physics={"time_step": 0.01, "substeps": 10}).resolved()
+    assert (custom["physics"]["time_step"], custom["physics"]["substeps"]) == (0.01, 10)

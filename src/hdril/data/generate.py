@@ -31,7 +31,7 @@ from hdril.data.schema import (
 from hdril.data.writer import DatasetWriter
 from hdril.errors import HdrilError
 from hdril.sim.episode import DemoGenerator, Episode
-from hdril.sim.scene import PhysicsConfig, RigConfig
+from hdril.sim.scene import RigConfig
 from hdril.sim.seeding import demo_seed_value, split_code
 from hdril.sim.tasks import TASKS, build_config, task_class
 
@@ -53,7 +53,7 @@ class GeneratorSpec:
             {
                 "task": task_cls.name,
                 "task_config": dataclasses.asdict(task_cfg),
-                "physics": dataclasses.asdict(build_config(PhysicsConfig, self.physics)),
+                "physics": dataclasses.asdict(task_cls.physics(self.physics)),
                 "rig": dataclasses.asdict(build_config(RigConfig, self.rig)),
             }
         )
@@ -66,7 +66,7 @@ class GeneratorSpec:
         return DemoGenerator(
             self.task,
             self.task_config,
-            build_config(PhysicsConfig, self.physics),
+            task_class(self.task).physics(self.physics),
             build_config(RigConfig, self.rig),
             visual=visual,
         )

@@ -124,7 +124,7 @@ class DemoGenerator:
     ) -> None:
         self.task = get_task(task_name, task_config)
         self.scene = BimanualScene(
-            physics or PhysicsConfig(), rig or RigConfig(), gui=gui, visual=visual
+            physics or self.task.physics(), rig or RigConfig(), gui=gui, visual=visual
         )
 
     def run(self, root_seed: int, split: str, index: int, attempt: int) -> Episode:

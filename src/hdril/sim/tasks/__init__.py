@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import dataclasses
-import typing
 from typing import Any
 
+from hdril.sim.config import build_config
 from hdril.sim.tasks.base import Success, Task
 from hdril.sim.tasks.peg_in_hole import PegInHoleConfig, PegInHoleTask
 from hdril.sim.tasks.table_lift import TableLiftConfig, TableLiftTask
@@ -21,26 +20,6 @@ def task_class(name: str) -> type[Task]:
         return TASKS[name][0]
     except KeyError:
         raise ValueError(f"unknown task {name!r}; available: {', '.join(sorted(TASKS))}") from None
-
-
-def build_config(cls: type, values: dict[str, Any] | None) -> Any:
-    """A (possibly nested) config dataclass from plain values, rejecting unknown keys by name."""
-    values = dict(values or {})
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - set(fields))
-    if unknown:
-        raise ValueError(f"unknown {cls.__name__} option(s): {', '.join(unknown)}")
-    hints = typing.get_type_hints(cls)
-    kwargs = {}
-    for key, value in values.items():
-        hint = hints[key]
-        if dataclasses.is_dataclass(hint) and isinstance(value, dict):
-            kwargs[key] = build_config(hint, value)
-        elif isinstance(value, list):
-            kwargs[key] = tuple(tuple(v) if isinstance(v, list) else v for v in value)
-        else:
-            kwargs[key] = value
-    return cls(**kwargs)
 
 
 def get_task(name: str, config: dict[str, Any] | None = None) -> Task:

@@ -13,8 +13,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from hdril.sim.config import build_config
 from hdril.sim.primitives import TOP_DOWN, Primitive
-from hdril.sim.scene import BimanualScene
+from hdril.sim.scene import BimanualScene, PhysicsConfig
 
 POSE_COMPONENTS = ("x", "y", "z", "qx", "qy", "qz", "qw")
 GRIPPER_NAMES = ("right_gripper", "left_gripper")
@@ -36,6 +37,8 @@ class Task(ABC):
     phase_names: ClassVar[tuple[str, ...]]
     primitive_phases: ClassVar[tuple[int, ...]]  # phase index of each primitive
     parameter_names: ClassVar[tuple[str, ...]]  # per-demo sampled values, start offsets first
+    # PhysicsConfig fields this task changes from the defaults (a tick stays 0.1 s).
+    default_physics: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, config: Any) -> None:
         self.config = config
@@ -60,6 +63,11 @@ class Task(ABC):
     @classmethod
     def tick_phases(cls) -> np.ndarray:
         return np.asarray(cls.primitive_phases, dtype=np.int8)[cls.tick_primitives()]
+
+    @classmethod
+    def physics(cls, overrides: dict[str, Any] | None = None) -> PhysicsConfig:
+        """The task's physics: library defaults, then the task's own, then ``overrides``."""
+        return build_config(PhysicsConfig, {**cls.default_physics, **(overrides or {})})
 
     def describe(self) -> dict[str, Any]:
         """Everything needed to regenerate the data, for the dataset's metadata."""

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -270,6 +270,11 @@ class PegInHoleTask(Task):
         "t2_place_dx",
         "t2_place_dy",
     )
+
+    # 5 steps of 0.02 s per tick instead of 10 of 0.01 s: measured 40 % faster with the expert
+    # still succeeding on 200 of 200 starts (table lift, with its heavier carried table, dropped
+    # to 20 of 25 at 0.02 s and keeps the default).
+    default_physics: ClassVar[dict[str, Any]] = {"time_step": 0.02, "substeps": 5}
 
     config: PegInHoleConfig
 

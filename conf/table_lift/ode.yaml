@@ -1,0 +1,34 @@
+# hdril.models.variants.ODE on table_lift — paper Table 1 (dynamics single): encoder lr 2.0e-4,
+# decoder lr 4.0e-5, hidden 512, encoder FC 18, decoder FC 19, GAT 1 layer / 1 head.
+# Run: hdril fit -c conf/table_lift/ode.yaml   (quick: add -c conf/trainer/quick.yaml)
+seed_everything: 0
+model:
+  class_path: hdril.models.variants.ODE
+  init_args:
+    hidden_size: 512
+    encoder_fc_layers: 18
+    decoder_fc_layers: 19
+    encoder_lr: 2.0e-4
+    decoder_lr: 4.0e-5
+    gat_layers: 1
+    gat_heads: 1
+    ode_solver: rk4              # or dopri5 / bosh3 / adaptive_heun (adaptive)
+    ode_step_size: 0.5
+    ode_rtol: 1.0e-3
+    ode_atol: 1.0e-4
+    # Fixes of the original's flaws (design §5); the original's setting is in brackets.
+    kl_weight: 1.0e-3            # [0.0: no KL term]
+    log_variance_as_std: false   # [true]
+    fc_activation: relu          # [none]
+    encoder_step_weight: 1.0     # [0.0: next-input head untrained under teacher forcing]
+data:
+  train_path: data/table_lift/train.h5
+  test_path: data/table_lift/test.h5
+  windows: demo
+  observed: 1
+  val_fraction: 0.1
+  batch_size: 32                 # [1]
+trainer:
+  max_epochs: 200
+  gradient_clip_val: 1.0
+  log_every_n_steps: 10

@@ -1,0 +1,168 @@
+"""What a model must know about its data, as plain values that travel inside a checkpoint.
+
+The DataModule reads it from the dataset's metadata (never from constants: table lift and
+peg-in-hole differ in features, ticks and primitives) and LightningCLI hands it to the model as
+one init argument. The model saves it as a hyperparameter, so ``load_from_checkpoint`` rebuilds
+the same network, the same windows and the same normalisation without the dataset file.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from hdril.data.schema import DatasetMeta
+from hdril.errors import HdrilError
+
+Windows = Literal["demo", "primitive"]
+POSITION_COMPONENTS = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class DataSpec:
+    """Layout of the state, the primitives, the observed prefix and the normalisation."""
+
+    task: str
+    feature_names: tuple[str, ...]
+    entity_names: tuple[str, ...]
+    primitive_names: tuple[str, ...]
+    primitive_ticks: tuple[int, ...]
+    phase_names: tuple[str, ...]
+    primitive_phases: tuple[int, ...]
+    observed: int = 1
+    windows: Windows = "demo"
+    norm_mean: tuple[float, ...] | None = None
+    norm_std: tuple[float, ...] | None = None
+    gripper_entities: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if not self.gripper_entities:
+            grippers = tuple(e for e in self.entity_names if e.endswith("gripper"))
+            object.__setattr__(self, "gripper_entities", grippers)
+        if self.observed < 1:
+            raise HdrilError(f"observed must be at least 1 state, got {self.observed}")
+        if self.windows not in ("demo", "primitive"):
+            raise HdrilError(f"windows must be 'demo' or 'primitive', got {self.windows!r}")
+        if self.windows == "primitive" and self.observed >= self.primitive_ticks[0]:
+            raise HdrilError(
+                f"observed={self.observed} leaves nothing to predict in the first primitive "
+                f"({self.primitive_names[0]}, {self.primitive_ticks[0]} ticks)"
+            )
+        if self.observed >= self.num_ticks:
+            raise HdrilError(f"observed={self.observed} leaves nothing of {self.num_ticks} ticks")
+
+    # -- construction ----------------------------------------------------------------------
+    @classmethod
+    def from_meta(
+        cls,
+        meta: DatasetMeta,
+        observed: int = 1,
+        windows: Windows = "demo",
+        norm_mean: Sequence[float] | None = None,
+        norm_std: Sequence[float] | None = None,
+    ) -> DataSpec:
+        return cls(
+            task=meta.task,
+            feature_names=tuple(meta.feature_names),
+            entity_names=tuple(meta.entity_names),
+            primitive_names=tuple(meta.primitive_names),
+            primitive_ticks=tuple(int(t) for t in meta.primitive_ticks),
+            phase_names=tuple(meta.phase_names),
+            primitive_phases=tuple(int(p) for p in meta.primitive_phases),
+            observed=int(observed),
+            windows=windows,
+            norm_mean=None if norm_mean is None else tuple(float(v) for v in norm_mean),
+            norm_std=None if norm_std is None else tuple(float(v) for v in norm_std),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain lists and numbers: safe for hparams.yaml and for ``weights_only`` loading."""
+        out = asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any] | DataSpec) -> DataSpec:
+        if isinstance(values, DataSpec):
+            return values
+        tuples = {
+            "feature_names",
+            "entity_names",
+            "primitive_names",
+            "primitive_ticks",
+            "phase_names",
+            "primitive_phases",
+            "norm_mean",
+            "norm_std",
+            "gripper_entities",
+        }
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise HdrilError(f"unknown data spec field(s): {', '.join(unknown)}")
+        kwargs = {k: (tuple(v) if k in tuples and v is not None else v) for k, v in values.items()}
+        return cls(**kwargs)
+
+    # -- derived layout --------------------------------------------------------------------
+    @property
+    def num_features(self) -> int:
+        return len(self.feature_names)
+
+    @property
+    def num_ticks(self) -> int:
+        return sum(self.primitive_ticks)
+
+    @property
+    def num_primitives(self) -> int:
+        return len(self.primitive_names)
+
+    def primitive_bounds(self) -> list[tuple[int, int]]:
+        """[start, end) tick range of each primitive."""
+        ends = np.cumsum(self.primitive_ticks).tolist()
+        starts = [0, *ends[:-1]]
+        return list(zip(starts, ends))
+
+    def window_bounds(self) -> list[tuple[int, int]]:
+        """[start, end) of each primitive's window: ``observed`` seed states, then its targets.
+
+        The first primitive's seed is the demo's first ``observed`` states (so it predicts its own
+        remaining ticks); later ones are seeded by the last ``observed`` states of the ticks before
+        them, which at chained prediction time are the previous sub-model's predictions.
+        """
+        return [(0 if s == 0 else s - self.observed, e) for s, e in self.primitive_bounds()]
+
+    def tick_primitive(self) -> np.ndarray:
+        return np.repeat(np.arange(self.num_primitives), self.primitive_ticks)
+
+    def tick_phase(self) -> np.ndarray:
+        return np.asarray(self.primitive_phases)[self.tick_primitive()]
+
+    def entity_feature_indices(self, entities: Sequence[str]) -> list[int]:
+        prefixes = tuple(f"{e}." for e in entities)
+        return [i for i, name in enumerate(self.feature_names) if name.startswith(prefixes)]
+
+    def position_indices(self) -> list[int]:
+        """x, y, z of every gripper: the features of the paper's Euclidean error."""
+        wanted = {f"{e}.{c}" for e in self.gripper_entities for c in POSITION_COMPONENTS}
+        found = [i for i, name in enumerate(self.feature_names) if name in wanted]
+        if not found:
+            raise HdrilError(
+                f"no gripper position features among {list(self.feature_names)[:7]}...: the error "
+                "metric needs '<gripper>.x/y/z' features"
+            )
+        return found
+
+    def object_indices(self) -> list[int]:
+        """Features of the non-gripper entities: what the Res skip connection carries."""
+        objects = [e for e in self.entity_names if e not in self.gripper_entities]
+        return self.entity_feature_indices(objects)
+
+    def compatible_with(self, meta: DatasetMeta) -> str | None:
+        """Why ``meta`` cannot be used with this spec, or None."""
+        for name in ("feature_names", "primitive_names", "primitive_ticks", "primitive_phases"):
+            ours, theirs = tuple(getattr(self, name)), tuple(getattr(meta, name))
+            if ours != theirs:
+                return f"{name} differ ({list(theirs)[:6]} vs {list(ours)[:6]})"
+        return None

@@ -1,0 +1,373 @@
+"""LightningModules for the dynamics models: the shared config schema, losses, metrics, rollout.
+
+A variant is a subclass that sets a few class attributes (graph attention or not, Res skip or
+not, one network or one per primitive) or overrides ``build_decoder``; its typed ``__init__``
+(inherited, or extended with ``**kwargs``) is its config schema for LightningCLI.
+
+Deliberate choices about the original models' flaws (design §5), each a named option:
+
+* ``kl_weight`` (default 1e-3): the original had no KL term, so it was not a VAE; 0.0 keeps that.
+* ``log_variance_as_std`` (default False): the original used the "log-variance" output directly as
+  a standard deviation; True keeps that. Either way the spread is softly bounded
+  (``logvar_bound``), so a bad learning rate cannot make the loss NaN through ``exp``/``log``.
+* ``fc_activation`` (default ``relu``): the original had no non-linearity between FC layers;
+  ``none`` keeps that (and makes 18 stacked layers one linear map).
+* ``encoder_step_weight`` (default 1.0): the encoder's output-to-next-input head was never trained
+  under teacher forcing but used free-running at test; a one-step prediction loss trains it.
+  0.0 keeps the flaw. ``teacher_forcing: false`` (free-running in training too) and
+  ``encoder_reads: observed`` (the encoder reads only the observed states) are the other ways out.
+* batch size 1: a DataModule option (``data.batch_size``), 32 in the shipped configs.
+* The planner's flaws (cross-entropy on softmax outputs, first state only) belong to the planning
+  model, which is not among these classes.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import lightning as L
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from hdril.data.spec import DataSpec
+from hdril.errors import HdrilError
+from hdril.models.decoder import RecurrentDecoder
+from hdril.models.encoder import RecurrentEncoder
+from hdril.models.fc import Activation
+from hdril.models.graph import FeatureGraphAttention
+from hdril.models.latent import GaussianLatent
+from hdril.models.metrics import GroupedError, tick_error_cm
+from hdril.models.net import DynamicsNet, EncoderReads, NetOutput
+
+_ACTIVATIONS = ("relu", "tanh", "gelu", "elu", "leaky_relu", "none")
+
+
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        raise HdrilError(message)
+
+
+class DynamicsModel(L.LightningModule):
+    """Base of every dynamics model. Not a variant itself: configs pick a subclass.
+
+    Args:
+        data: layout and normalisation of the data (a ``DataSpec`` as a dict). ``hdril fit``
+            fills it from the DataModule; by hand, pass ``DemoDataModule(...).spec_dict``.
+        hidden_size: GRU hidden size, FC width and latent size (paper: 512).
+        gru_layers: stacked GRU layers in encoder and decoder (paper: 1; the paper's "layers"
+            are the time steps of the unrolled GRU).
+        encoder_fc_layers: Linear layers after the encoder GRU, the last one doubling the width
+            into latent mean and spread (paper: 18 single, 3 multi).
+        decoder_fc_layers: Linear layers from decoder GRU output to a state (paper: 19 / 5).
+        fc_activation: non-linearity between FC layers; ``none`` is the original's flaw.
+        encoder_lr: Adam learning rate of the encoder parameter group (GAT, GRU, heads, FC).
+        decoder_lr: Adam learning rate of the decoder parameter group.
+        weight_decay: Adam weight decay, both groups.
+        kl_weight: weight of KL(q(z) || N(0, I)) per sample; 0.0 is the original (no KL).
+        log_variance_as_std: read the spread output as a standard deviation (the original).
+        logvar_bound: soft bound of the latent log-variance.
+        sample_at_eval: sample the latent in validation/test/predict; False uses its mean, so
+            predictions are deterministic.
+        teacher_forcing: feed the encoder the true states in training (paper); False makes it
+            free-run in training as it does at test.
+        encoder_reads: ``window`` (paper) or ``observed`` (see ``DynamicsNet``).
+        encoder_step_weight: weight of the encoder's next-state loss; 0.0 is the original.
+        gat_layers: graph attention layers (Int variants only; paper: 1).
+        gat_heads: attention heads (Int variants only; paper: 1).
+        gat_channels: output channels per node and head (Int variants only).
+        gat_node_embedding: learned node-identity size appended to node values (0: paper).
+        gat_skip: also feed the raw state to the GRU next to the attention output.
+        gat_on_state: also attend over the encoder's recurrent state after every step (Int
+            variants only; see ``hdril.models.encoder``); slower, a per-step loop.
+    """
+
+    variant: ClassVar[str] = "dynamics"
+    uses_graph: ClassVar[bool] = False
+    uses_residual: ClassVar[bool] = False
+    per_primitive: ClassVar[bool] = False
+
+    def __init__(
+        self,
+        data: dict[str, Any] | None = None,
+        hidden_size: int = 512,
+        gru_layers: int = 1,
+        encoder_fc_layers: int = 3,
+        decoder_fc_layers: int = 3,
+        fc_activation: Activation = "relu",
+        encoder_lr: float = 2e-4,
+        decoder_lr: float = 4e-5,
+        weight_decay: float = 0.0,
+        kl_weight: float = 1e-3,
+        log_variance_as_std: bool = False,
+        logvar_bound: float = 6.0,
+        sample_at_eval: bool = False,
+        teacher_forcing: bool = True,
+        encoder_reads: EncoderReads = "window",
+        encoder_step_weight: float = 1.0,
+        gat_layers: int = 1,
+        gat_heads: int = 1,
+        gat_channels: int = 1,
+        gat_node_embedding: int = 0,
+        gat_skip: bool = False,
+        gat_on_state: bool = False,
+    ) -> None:
+        super().__init__()
+        name = type(self).__name__
+        _require(
+            data is not None,
+            f"{name}: 'data' (the dataset layout) is missing; hdril fit links it from the "
+            "DataModule, by hand pass DemoDataModule(...).spec_dict",
+        )
+        for arg, value in (
+            ("hidden_size", hidden_size),
+            ("gru_layers", gru_layers),
+            ("encoder_fc_layers", encoder_fc_layers),
+            ("decoder_fc_layers", decoder_fc_layers),
+            ("gat_layers", gat_layers),
+            ("gat_heads", gat_heads),
+            ("gat_channels", gat_channels),
+        ):
+            _require(
+                isinstance(value, int) and value >= 1, f"{name}: {arg} must be >= 1, got {value}"
+            )
+        for arg, value in (("encoder_lr", encoder_lr), ("decoder_lr", decoder_lr)):
+            _require(value > 0, f"{name}: {arg} must be positive, got {value}")
+        for arg, value in (
+            ("kl_weight", kl_weight),
+            ("encoder_step_weight", encoder_step_weight),
+            ("weight_decay", weight_decay),
+            ("gat_node_embedding", gat_node_embedding),
+        ):
+            _require(value >= 0, f"{name}: {arg} must be >= 0, got {value}")
+        _require(logvar_bound > 0, f"{name}: logvar_bound must be positive, got {logvar_bound}")
+        _require(
+            fc_activation in _ACTIVATIONS,
+            f"{name}: fc_activation must be one of {list(_ACTIVATIONS)}, got {fc_activation!r}",
+        )
+        _require(
+            encoder_reads in ("window", "observed"),
+            f"{name}: encoder_reads must be 'window' or 'observed', got {encoder_reads!r}",
+        )
+        assert data is not None
+        self.spec = DataSpec.from_dict(data)
+        want = "primitive" if self.per_primitive else "demo"
+        _require(
+            self.spec.windows == want,
+            f"{name} trains on {'per-primitive windows' if self.per_primitive else 'whole demos'}"
+            f": set data.windows: {want} (got {self.spec.windows!r})",
+        )
+        self.save_hyperparameters()
+        f = self.spec.num_features
+        mean = torch.zeros(f) if self.spec.norm_mean is None else torch.tensor(self.spec.norm_mean)
+        std = torch.ones(f) if self.spec.norm_std is None else torch.tensor(self.spec.norm_std)
+        self.register_buffer("norm_mean", mean.float())
+        self.register_buffer("norm_std", std.float())
+        self.position_indices = self.spec.position_indices()  # a list: no device sync per step
+        self.nets = nn.ModuleList(
+            [self.build_net() for _ in range(self.spec.num_primitives if self.per_primitive else 1)]
+        )
+        self.metrics = nn.ModuleDict(
+            {
+                f"{stage}_{kind}": GroupedError(n)
+                for stage in ("val", "test")
+                for kind, n in (
+                    ("primitive", self.spec.num_primitives),
+                    ("phase", len(self.spec.phase_names)),
+                )
+            }
+        )
+
+    # -- building --------------------------------------------------------------------------
+    def build_graph(self) -> FeatureGraphAttention | None:
+        if not self.uses_graph:
+            return None
+        hp = self.hparams
+        return FeatureGraphAttention(
+            self.spec.num_features,
+            layers=hp.gat_layers,
+            heads=hp.gat_heads,
+            channels=hp.gat_channels,
+            node_embedding=hp.gat_node_embedding,
+            skip=hp.gat_skip,
+        )
+
+    def build_encoder(self) -> RecurrentEncoder:
+        hp = self.hparams
+        return RecurrentEncoder(
+            self.spec.num_features,
+            hp.hidden_size,
+            hp.hidden_size,
+            hp.gru_layers,
+            hp.encoder_fc_layers,
+            hp.fc_activation,
+            graph=self.build_graph(),
+            residual_indices=self.spec.object_indices() if self.uses_residual else None,
+            state_graph=self.build_graph() if self.uses_graph and hp.gat_on_state else None,
+        )
+
+    def build_decoder(self) -> nn.Module:
+        hp = self.hparams
+        return RecurrentDecoder(
+            self.spec.num_features,
+            hp.hidden_size,
+            hp.gru_layers,
+            hp.decoder_fc_layers,
+            hp.fc_activation,
+        )
+
+    def build_net(self) -> DynamicsNet:
+        hp = self.hparams
+        return DynamicsNet(
+            self.build_encoder(),
+            GaussianLatent(hp.log_variance_as_std, hp.logvar_bound),
+            self.build_decoder(),
+            encoder_reads=hp.encoder_reads,
+        )
+
+    # -- normalisation ---------------------------------------------------------------------
+    def normalize(self, states: Tensor) -> Tensor:
+        return (states - self.norm_mean) / self.norm_std
+
+    def denormalize(self, states: Tensor) -> Tensor:
+        return states * self.norm_std + self.norm_mean
+
+    # -- losses ----------------------------------------------------------------------------
+    def window_loss(self, net: DynamicsNet, window: Tensor, sample: bool) -> dict[str, Tensor]:
+        """Objective on one normalised window (B, k + m, F): k observed, m to predict."""
+        hp = self.hparams
+        k = self.spec.observed
+        observed, target = window[:, :k], window[:, k:]
+        out: NetOutput = net(observed, target, target.shape[1], hp.teacher_forcing, sample)
+        recon = F.mse_loss(out.pred, target)
+        if out.next_states.shape[1]:
+            step = F.mse_loss(out.next_states, window[:, 1 : 1 + out.next_states.shape[1]])
+        else:
+            step = recon.new_zeros(())
+        loss = recon + hp.kl_weight * out.kl + hp.encoder_step_weight * step
+        return {"loss": loss, "recon": recon, "kl": out.kl, "encoder_step": step}
+
+    def windows_of(self, batch: dict[str, Any]) -> list[Tensor]:
+        """The normalised training windows of a batch: the demo, or one per primitive."""
+        if not self.per_primitive:
+            return [self.normalize(batch["states"])]
+        if "windows" not in batch:
+            raise HdrilError(
+                f"{type(self).__name__}: batch has no windows; use data.windows: primitive"
+            )
+        return [self.normalize(w) for w in batch["windows"]]
+
+    def objective(self, batch: dict[str, Any], sample: bool) -> dict[str, Tensor]:
+        parts = [
+            self.window_loss(net, w, sample) for net, w in zip(self.nets, self.windows_of(batch))
+        ]
+        out = {key: torch.stack([p[key] for p in parts]).mean() for key in parts[0]}
+        if self.per_primitive:
+            for name, part in zip(self.spec.primitive_names, parts):
+                out[f"loss/{name}"] = part["loss"]
+        return out
+
+    # -- prediction ------------------------------------------------------------------------
+    def rollout(self, observed: Tensor) -> Tensor:
+        """Free-running prediction of the rest of the demo from raw ``observed`` (B, k, F).
+
+        Returns raw states (B, T - k, F). Multi models chain their sub-models: each is seeded by
+        the last ``observed`` states before its primitive, predicted ones where those exist.
+        """
+        k = self.spec.observed
+        if observed.shape[1] != k:
+            raise HdrilError(f"rollout needs {k} observed states, got {observed.shape[1]}")
+        sample = bool(self.hparams.sample_at_eval)
+        trajectory = self.normalize(observed)
+        if not self.per_primitive:
+            steps = self.spec.num_ticks - k
+            pred = self.nets[0](trajectory, None, steps, False, sample).pred
+            return self.denormalize(pred)
+        for net, (start, end) in zip(self.nets, self.spec.primitive_bounds()):
+            seed = trajectory[:, :k] if start == 0 else trajectory[:, start - k : start]
+            steps = end - max(start, k)
+            pred = net(seed, None, steps, False, sample).pred
+            trajectory = torch.cat([trajectory, pred], dim=1)
+        return self.denormalize(trajectory[:, k:])
+
+    # -- Lightning hooks -------------------------------------------------------------------
+    def training_step(self, batch: dict[str, Any], batch_idx: int) -> Tensor:
+        out = self.objective(batch, sample=True)
+        size = batch["states"].shape[0]
+        self.log("train/loss", out["loss"], prog_bar=True, batch_size=size)
+        self.log_dict(
+            {f"train/{k}": v for k, v in out.items() if k != "loss"},
+            batch_size=size,
+            on_step=False,
+            on_epoch=True,
+        )
+        return out["loss"]
+
+    def _evaluate(self, batch: dict[str, Any], stage: str) -> None:
+        out = self.objective(batch, sample=False)
+        states = batch["states"]
+        k = self.spec.observed
+        size = states.shape[0]
+        pred = self.rollout(states[:, :k])
+        target = states[:, k:]
+        free_mse = F.mse_loss(self.normalize(pred), self.normalize(target))
+        self.log(f"{stage}/loss", out["loss"], prog_bar=True, batch_size=size, sync_dist=True)
+        self.log(f"{stage}/recon", out["recon"], batch_size=size, sync_dist=True)
+        self.log(f"{stage}/free_mse", free_mse, batch_size=size, sync_dist=True)
+        errors = tick_error_cm(pred, target, self.position_indices)
+        self.metrics[f"{stage}_primitive"].update(errors, batch["primitive"][:, k:])
+        self.metrics[f"{stage}_phase"].update(errors, batch["phase"][:, k:])
+
+    def _log_errors(self, stage: str) -> None:
+        for kind, names in (
+            ("primitive", self.spec.primitive_names),
+            ("phase", self.spec.phase_names),
+        ):
+            metric = self.metrics[f"{stage}_{kind}"]
+            mean, std = metric.compute()
+            prefix = f"{stage}/err_cm" if kind == "primitive" else f"{stage}/err_cm_phase"
+            values = {f"{prefix}/{n}": mean[i].float() for i, n in enumerate(names)}
+            values |= {f"{prefix}_std/{n}": std[i].float() for i, n in enumerate(names)}
+            if kind == "primitive":
+                values[f"{stage}/err_cm/all"] = mean[-1].float()
+                values[f"{stage}/err_cm_std/all"] = std[-1].float()
+            self.log_dict(values)
+            metric.reset()
+
+    def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        self._evaluate(batch, "val")
+
+    def on_validation_epoch_end(self) -> None:
+        self._log_errors("val")
+
+    def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        self._evaluate(batch, "test")
+
+    def on_test_epoch_end(self) -> None:
+        self._log_errors("test")
+
+    def predict_step(self, batch: dict[str, Any], batch_idx: int) -> dict[str, Tensor]:
+        states = batch["states"]
+        k = self.spec.observed
+        pred = self.rollout(states[:, :k])
+        return {"index": batch["index"], "states": torch.cat([states[:, :k], pred], dim=1)}
+
+    # -- optimisation ----------------------------------------------------------------------
+    def param_groups(self) -> tuple[list[nn.Parameter], list[nn.Parameter]]:
+        encoder = [p for net in self.nets for p in net.encoder.parameters()]
+        decoder = [p for net in self.nets for p in net.decoder.parameters()]
+        return encoder, decoder
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        encoder, decoder = self.param_groups()
+        grouped = {id(p) for p in encoder + decoder}
+        missing = [n for n, p in self.named_parameters() if id(p) not in grouped]
+        assert not missing, f"parameters in no optimiser group: {missing}"
+        hp = self.hparams
+        return torch.optim.Adam(
+            [
+                {"params": encoder, "lr": hp.encoder_lr, "name": "encoder"},
+                {"params": decoder, "lr": hp.decoder_lr, "name": "decoder"},
+            ],
+            weight_decay=hp.weight_decay,
+        )

@@ -1,0 +1,103 @@
+"""GRU encoder: reads the window's states, predicts its own next inputs when free-running.
+
+Paper: the GRU runs over the states being projected, with teacher forcing in training (inputs
+after the first are the simulator's states) and free-running at test (inputs after the observed
+ones are the encoder's own predictions of the next state). Its final hidden state (concatenated
+with the object's features for Res) goes through FC layers whose last one doubles the width into a
+latent mean and spread.
+
+The original's output-to-next-input layer was only ever used at test time, so under teacher
+forcing it never received a gradient. Here it is the ``next_state`` head and its one-step
+predictions are returned, so the model can train them (``encoder_step_weight``) or not (0.0,
+the original's flaw kept on purpose).
+
+The original also applied attention "on the recurrent state"; its exact form is not published.
+``state_graph`` is this package's reading: after every step the top GRU layer's hidden state is
+read out as one value per feature node, mixed by graph attention and added back. It needs a
+per-step loop, so it is off unless asked for (``gat_on_state``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from hdril.models.fc import Activation, mlp
+from hdril.models.graph import FeatureGraphAttention
+
+
+@dataclass
+class EncoderOutput:
+    stats: Tensor  # (B, 2 * latent): mean and spread of the latent
+    next_states: Tensor  # (B, S - 1, F): prediction of input t + 1 made at step t
+
+
+class RecurrentEncoder(nn.Module):
+    """GAT (optional) -> GRU over the inputs -> [hidden || object features] -> FC -> 2 * latent."""
+
+    def __init__(
+        self,
+        num_features: int,
+        hidden: int,
+        latent: int,
+        gru_layers: int,
+        fc_layers: int,
+        activation: Activation,
+        graph: FeatureGraphAttention | None = None,
+        residual_indices: list[int] | None = None,
+        state_graph: FeatureGraphAttention | None = None,
+    ) -> None:
+        super().__init__()
+        self.graph = graph
+        self.state_graph = state_graph
+        if state_graph is not None:
+            self.state_in = nn.Linear(hidden, state_graph.num_nodes)
+            self.state_out = nn.Linear(state_graph.out_dim, hidden)
+        in_dim = graph.out_dim if graph is not None else num_features
+        self.gru = nn.GRU(in_dim, hidden, num_layers=gru_layers, batch_first=True)
+        self.next_state = nn.Linear(hidden, num_features)
+        self.residual_indices = list(residual_indices or [])
+        fc_in = hidden + len(self.residual_indices)
+        self.fc = mlp(fc_in, hidden, 2 * latent, fc_layers, activation)
+
+    def _embed(self, x: Tensor) -> Tensor:
+        return self.graph(x) if self.graph is not None else x
+
+    def _run(self, inputs: Tensor, h: Tensor | None) -> tuple[Tensor, Tensor]:
+        """GRU over ``inputs`` (B, S, F); with ``state_graph``, one step at a time."""
+        if self.state_graph is None:
+            return self.gru(self._embed(inputs), h)
+        outs = []
+        for t in range(inputs.shape[1]):
+            _, h = self.gru(self._embed(inputs[:, t : t + 1]), h)
+            top = h[-1] + self.state_out(self.state_graph(self.state_in(h[-1])))
+            h = torch.cat([h[:-1], top.unsqueeze(0)], dim=0)
+            outs.append(top.unsqueeze(1))
+        assert h is not None
+        return torch.cat(outs, dim=1), h
+
+    def forward(self, observed: Tensor, future: Tensor | None, steps: int) -> EncoderOutput:
+        """Run over ``observed`` (B, k, F) and then ``steps`` more inputs.
+
+        ``future`` (B, steps, F) given: teacher forcing, those are the inputs. ``future`` None:
+        free-running, each later input is the ``next_state`` prediction of the step before.
+        """
+        if future is not None:
+            inputs = torch.cat([observed, future], dim=1) if steps else observed
+            out, h = self._run(inputs, None)
+            next_states = self.next_state(out[:, :-1])
+        else:
+            out, h = self._run(observed, None)
+            preds = [self.next_state(out)]
+            last = out[:, -1:]
+            for _ in range(steps):
+                x_next = self.next_state(last)
+                last, h = self._run(x_next, h)
+                preds.append(self.next_state(last))
+            next_states = torch.cat(preds, dim=1)[:, :-1]
+        final = h[-1]
+        if self.residual_indices:
+            final = torch.cat([final, observed[:, -1, self.residual_indices]], dim=-1)
+        return EncoderOutput(stats=self.fc(final), next_states=next_states)

@@ -1,0 +1,69 @@
+"""One dynamics network: encoder -> latent -> decoder, in normalised state space.
+
+The LightningModules own one (single models) or one per primitive (Multi); this module knows
+nothing about data files, losses or optimisers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from torch import Tensor, nn
+
+from hdril.models.encoder import RecurrentEncoder
+from hdril.models.latent import GaussianLatent
+
+EncoderReads = Literal["window", "observed"]
+
+
+@dataclass
+class NetOutput:
+    pred: Tensor  # (B, steps, F)
+    next_states: Tensor  # (B, S - 1, F): encoder's one-step predictions of its own inputs
+    kl: Tensor
+    mean: Tensor
+    std: Tensor
+
+
+class DynamicsNet(nn.Module):
+    """Encoder (GRU, optional GAT and Res), Gaussian latent, decoder (GRU or ODE).
+
+    ``encoder_reads="window"`` (paper): the encoder runs over the observed states and then over the
+    states to predict (teacher-forced in training, its own predictions otherwise).
+    ``"observed"``: it reads the observed states only, so training and test see the same inputs.
+    """
+
+    def __init__(
+        self,
+        encoder: RecurrentEncoder,
+        latent: GaussianLatent,
+        decoder: nn.Module,
+        encoder_reads: EncoderReads = "window",
+    ) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.latent = latent
+        self.decoder = decoder
+        self.encoder_reads = encoder_reads
+
+    def forward(
+        self,
+        observed: Tensor,
+        target: Tensor | None,
+        steps: int,
+        teacher_forcing: bool,
+        sample: bool,
+    ) -> NetOutput:
+        """Predict ``steps`` states after ``observed``; ``target`` feeds teacher forcing only."""
+        if self.encoder_reads == "observed":
+            enc = self.encoder(observed, observed[:, :0], 0)
+        elif teacher_forcing:
+            if target is None:
+                raise ValueError("teacher forcing needs the target states")
+            enc = self.encoder(observed, target, steps)
+        else:
+            enc = self.encoder(observed, None, steps)
+        lat = self.latent(enc.stats, sample=sample)
+        pred = self.decoder(lat.z, steps)
+        return NetOutput(pred, enc.next_states, lat.kl, lat.mean, lat.std)

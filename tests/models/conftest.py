@@ -1,0 +1,52 @@
+"""Fixtures for model tests: wandb off, a data spec from the real fixture file, synthetic files."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import torch
+
+from tests.models.synthetic import write_synthetic
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _one_thread() -> Iterator[None]:
+    """Tiny tensors: one intra-op thread is faster, and the 2 cores are shared (measured: the
+    overfit test took 44 s with 2 threads under load, 6 s with 1)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(autouse=True)
+def _no_wandb(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("WANDB_MODE", "disabled")
+
+
+@pytest.fixture(scope="session")
+def synthetic_peg(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A file shaped like peg-in-hole (4 entities = 28 features, 13 primitives x 10, 3 phases)."""
+    return write_synthetic(
+        tmp_path_factory.mktemp("synthetic") / "peg.h5",
+        objects=("table_1", "table_2"),
+        primitive_ticks=(10,) * 13,
+        primitive_phases=(0,) * 4 + (1,) * 4 + (2,) * 5,
+        phase_names=("table_1", "table_2", "connect"),
+        demos=6,
+    )
+
+
+@pytest.fixture(scope="session")
+def synthetic_short(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Table-lift-like layout (3 entities) but 3 primitives of 4 ticks: cheap to unroll."""
+    return write_synthetic(
+        tmp_path_factory.mktemp("synthetic") / "short.h5",
+        objects=("table",),
+        primitive_ticks=(4, 4, 4),
+        primitive_phases=(0, 0, 0),
+        phase_names=("all",),
+        demos=4,
+    )

@@ -1,0 +1,257 @@
+"""The dynamics LightningModules built by hand: shapes, gradients, overfitting, checkpoints."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning as L
+import pytest
+import torch
+
+from hdril.data.datamodule import DemoDataModule
+from hdril.errors import HdrilError
+from hdril.models import variants as V
+from hdril.models.base import DynamicsModel
+
+TINY = {"hidden_size": 12, "encoder_fc_layers": 2, "decoder_fc_layers": 2}
+SINGLE = [V.GruGru, V.Res, V.Int, V.ResInt, V.ODE]
+MULTI = [V.GruGruMulti, V.ResMulti, V.IntMulti, V.ResIntMulti]
+
+
+def _data(path: Path, cls: type[DynamicsModel], **kwargs) -> DemoDataModule:
+    windows = "primitive" if cls.per_primitive else "demo"
+    dm = DemoDataModule(path, path, windows=windows, batch_size=3, val_fraction=0.25, **kwargs)
+    dm.setup("fit")
+    return dm
+
+
+@pytest.mark.parametrize("cls", SINGLE + MULTI, ids=lambda c: c.__name__)
+def test_shapes(table_lift_train: Path, cls: type[DynamicsModel]) -> None:
+    L.seed_everything(0)
+    dm = _data(table_lift_train, cls, observed=2)
+    model = cls(data=dm.spec_dict, **TINY)
+    batch = next(iter(dm.train_dataloader()))
+    spec = dm.spec
+    pred = model.rollout(batch["states"][:, :2])
+    assert pred.shape == (3, spec.num_ticks - 2, spec.num_features)
+    assert torch.isfinite(model.objective(batch, sample=True)["loss"])
+    out = model.predict_step(batch, 0)
+    assert out["states"].shape == batch["states"].shape
+    assert torch.equal(out["states"][:, :2], batch["states"][:, :2])
+
+
+def test_multi_on_peg_like_layout(synthetic_peg: Path) -> None:
+    dm = _data(synthetic_peg, V.ResIntMulti)
+    model = V.ResIntMulti(data=dm.spec_dict, **TINY)
+    assert len(model.nets) == 13
+    batch = next(iter(dm.train_dataloader()))
+    assert model.rollout(batch["states"][:, :1]).shape == (3, 129, 28)
+
+
+@pytest.mark.parametrize("cls", [V.ResInt, V.ResIntMulti, V.ODE], ids=lambda c: c.__name__)
+def test_training_reaches_every_parameter_used_at_test(table_lift_train: Path, cls: type) -> None:
+    L.seed_everything(0)
+    dm = _data(table_lift_train, cls)
+    model = cls(data=dm.spec_dict, **TINY)
+    batch = next(iter(dm.train_dataloader()))
+    model.rollout(batch["states"][:, :1]).sum().backward()
+    used = {n for n, p in model.named_parameters() if p.grad is not None and p.grad.abs().sum() > 0}
+    model.zero_grad(set_to_none=True)
+    model.objective(batch, sample=True)["loss"].backward()
+    trained = {
+        n for n, p in model.named_parameters() if p.grad is not None and p.grad.abs().sum() > 0
+    }
+    assert used, "rollout used no parameter?"
+    assert used <= trained, f"used at test but never trained: {sorted(used - trained)}"
+    assert any("next_state" in n for n in used)  # the free-running head is used ... and trained
+
+
+def test_original_flaw_leaves_next_state_head_untrained(table_lift_train: Path) -> None:
+    dm = _data(table_lift_train, V.GruGru)
+    model = V.GruGru(data=dm.spec_dict, encoder_step_weight=0.0, **TINY)
+    batch = next(iter(dm.train_dataloader()))
+    model.objective(batch, sample=True)["loss"].backward()
+    head = model.nets[0].encoder.next_state.weight
+    assert head.grad is None or head.grad.abs().sum() == 0
+
+
+def test_param_groups_have_their_learning_rates(table_lift_train: Path) -> None:
+    dm = _data(table_lift_train, V.ResIntMulti)
+    model = V.ResIntMulti(data=dm.spec_dict, encoder_lr=1e-5, decoder_lr=4e-5, **TINY)
+    opt = model.configure_optimizers()
+    groups = {g["name"]: g for g in opt.param_groups}
+    assert groups["encoder"]["lr"] == 1e-5 and groups["decoder"]["lr"] == 4e-5
+    n = sum(len(g["params"]) for g in opt.param_groups)
+    assert n == len(list(model.parameters()))
+
+
+def _overfit(path: Path, cls: type[DynamicsModel], steps: int, lr: float) -> tuple[float, float]:
+    L.seed_everything(0)
+    windows = "primitive" if cls.per_primitive else "demo"
+    dm = DemoDataModule(path, windows=windows, batch_size=2, val_fraction=0.0, max_demos=2)
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    model = cls(
+        data=dm.spec_dict,
+        hidden_size=32,
+        kl_weight=0.0,
+        fc_activation="tanh",
+        encoder_fc_layers=2,
+        decoder_fc_layers=2,
+    )
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    losses = []
+    for _ in range(steps):
+        opt.zero_grad()
+        recon = model.objective(batch, sample=False)["recon"]
+        recon.backward()
+        opt.step()
+        losses.append(recon.item())
+    return losses[0], min(losses[-10:])
+
+
+def test_tiny_batch_can_be_overfit(synthetic_short: Path) -> None:
+    first, last = _overfit(synthetic_short, V.ResIntMulti, steps=150, lr=1e-2)
+    assert last < 0.01 * first and last < 5e-3, (first, last)
+
+
+@pytest.mark.slow
+def test_tiny_batch_of_real_demos_can_be_overfit(table_lift_train: Path) -> None:
+    first, last = _overfit(table_lift_train, V.GruGru, steps=800, lr=1e-2)
+    assert last < 0.02 * first, (first, last)
+
+
+def test_variance_is_bounded_whatever_the_weights(table_lift_train: Path) -> None:
+    dm = _data(table_lift_train, V.GruGru)
+    for as_std in (False, True):
+        model = V.GruGru(data=dm.spec_dict, log_variance_as_std=as_std, **TINY)
+        with torch.no_grad():
+            for p in model.parameters():
+                p.mul_(1e4)  # what a diverging learning rate does
+        out = model.objective(next(iter(dm.train_dataloader())), sample=True)
+        assert torch.isfinite(out["kl"]), as_std
+
+
+def test_checkpoint_reload_predicts_identically(table_lift_train: Path, tmp_path: Path) -> None:
+    L.seed_everything(0)
+    dm = _data(table_lift_train, V.ResIntMulti)
+    model = V.ResIntMulti(data=dm.spec_dict, **TINY)
+    trainer = L.Trainer(
+        max_epochs=1,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        limit_val_batches=0,
+    )
+    trainer.fit(model, datamodule=dm)
+    ckpt = tmp_path / "m.ckpt"
+    trainer.save_checkpoint(ckpt)
+    loaded = V.ResIntMulti.load_from_checkpoint(ckpt, weights_only=True)  # no pickled objects
+    model.eval()
+    loaded.eval()
+    states = next(iter(dm.val_dataloader()))["states"]
+    with torch.no_grad():
+        assert torch.equal(model.rollout(states[:, :1]), loaded.rollout(states[:, :1]))
+    assert torch.equal(loaded.norm_mean, torch.tensor(dm.spec.norm_mean).float())
+    assert torch.equal(loaded.norm_std, torch.tensor(dm.spec.norm_std).float())
+    assert loaded.spec == dm.spec
+
+
+def test_ode_adaptive_solver_and_reload(table_lift_train: Path, tmp_path: Path) -> None:
+    dm = _data(table_lift_train, V.ODE)
+    model = V.ODE(data=dm.spec_dict, ode_solver="bosh3", ode_rtol=1e-2, ode_atol=1e-3, **TINY)
+    states = next(iter(dm.train_dataloader()))["states"]
+    ckpt = tmp_path / "ode.ckpt"
+    torch.save(
+        {
+            "state_dict": model.state_dict(),
+            "hyper_parameters": dict(model.hparams),
+            "pytorch-lightning_version": L.__version__,
+        },
+        ckpt,
+    )
+    loaded = V.ODE.load_from_checkpoint(ckpt)
+    assert loaded.hparams.ode_solver == "bosh3"
+    with torch.no_grad():
+        assert torch.equal(model.rollout(states[:, :1]), loaded.rollout(states[:, :1]))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"hidden_size": 0}, "hidden_size must be >= 1"),
+        ({"kl_weight": -1.0}, "kl_weight must be >= 0"),
+        ({"encoder_lr": 0.0}, "encoder_lr must be positive"),
+        ({"fc_activation": "sigmoidish"}, "fc_activation must be one of"),
+    ],
+)
+def test_bad_values_are_clear_errors(table_lift_train: Path, kwargs: dict, message: str) -> None:
+    dm = _data(table_lift_train, V.GruGru)
+    with pytest.raises(HdrilError, match=message):
+        V.GruGru(data=dm.spec_dict, **kwargs)
+
+
+def test_wrong_windows_is_a_clear_error(table_lift_train: Path) -> None:
+    dm = _data(table_lift_train, V.GruGru)
+    with pytest.raises(HdrilError, match=r"data\.windows: primitive"):
+        V.ResIntMulti(data=dm.spec_dict, **TINY)
+    with pytest.raises(HdrilError, match="'data'"):
+        V.GruGru(**TINY)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"teacher_forcing": False},
+        {"encoder_reads": "observed"},
+        {
+            "log_variance_as_std": True,
+            "kl_weight": 0.0,
+            "fc_activation": "none",
+            "encoder_step_weight": 0.0,
+        },
+        {"gru_layers": 2, "sample_at_eval": True},
+        {
+            "gat_layers": 2,
+            "gat_heads": 2,
+            "gat_channels": 3,
+            "gat_node_embedding": 4,
+            "gat_skip": True,
+        },
+        {"gat_on_state": True, "gru_layers": 2},
+    ],
+    ids=[
+        "free_running_training",
+        "encoder_reads_observed",
+        "original_flaws",
+        "deeper",
+        "gat",
+        "gat_on_state",
+    ],
+)
+def test_options_train_and_predict(synthetic_short: Path, options: dict) -> None:
+    L.seed_everything(0)
+    dm = _data(synthetic_short, V.ResInt)
+    model = V.ResInt(data=dm.spec_dict, **{**TINY, **options})
+    batch = next(iter(dm.train_dataloader()))
+    loss = model.objective(batch, sample=True)["loss"]
+    loss.backward()
+    assert torch.isfinite(loss)
+    with torch.no_grad():
+        pred = model.rollout(batch["states"][:, :1])
+    assert pred.shape == (3, dm.spec.num_ticks - 1, dm.spec.num_features)
+    assert torch.isfinite(pred).all()
+
+
+def test_models_do_not_import_the_simulator() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, hdril.lightning_cli, hdril.models.variants; "
+        "bad = [m for m in sys.modules if m.startswith(('pybullet', 'hdril.sim'))]; "
+        "assert not bad, bad"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
