@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The whole pipeline that exists so far, at a small scale: simulate seeded demonstrations of
-# both tasks into train/test datasets, summarise and validate them, and draw one demo of each.
+# both tasks into train/test datasets, summarise and validate them, draw one demo of each, then
+# train two dynamics-model variants briefly and report their per-primitive errors (cm).
 set -euo pipefail
 HDRIL=${HDRIL:-.venv/bin/hdril}
 DEMO_DIR=${DEMO_DIR:-runs/demo}
@@ -29,5 +30,15 @@ echo "== 3. see one demonstration"
 "$HDRIL" plot --dataset "$DATA/train.h5" --demo 0 --out "$DEMO_DIR/table_lift_demo0.png"
 "$HDRIL" render --dataset "$PEG/train.h5" --demo 0 --out "$DEMO_DIR/peg_in_hole_demo0.gif"
 "$HDRIL" plot --dataset "$PEG/train.h5" --demo 0 --out "$DEMO_DIR/peg_in_hole_demo0.png"
+
+echo "== 4. train dynamics models (quick profile) and test them on the held-out starts"
+rm -rf "$DEMO_DIR/runs"
+for variant in gru_gru resint_multi; do
+    args=(-c "conf/table_lift/$variant.yaml" -c conf/trainer/quick.yaml
+          --data.train_path "$DATA/train.h5" --data.test_path "$DATA/test.h5"
+          --run_root "$DEMO_DIR/runs")
+    "$HDRIL" fit "${args[@]}"
+    "$HDRIL" test "${args[@]}" --ckpt_path best
+done
 
 echo "== done: outputs in $DEMO_DIR"
