@@ -29,7 +29,11 @@ test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
 
 bench: $(STAMP)
-	$(BIN)/python bench/generation.py --demos 100 --repeats 3
+	$(BIN)/python bench/generation.py --task table_lift --demos 60 --repeats 3
+	$(BIN)/python bench/generation.py --task peg_in_hole --demos 30 --repeats 3 --target 4700
+	$(BIN)/hdril generate --task table_lift --split train --demos 64 --workers 2 --seed 0 \
+		--out runs/bench/table_lift_train.h5 --quiet
+	$(BIN)/python bench/training.py --data runs/bench/table_lift_train.h5 --repeats 3 --batches 3
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -12,9 +12,11 @@ Prints a Markdown table of medians over
 from __future__ import annotations
 
 import argparse
+import resource
 import statistics
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -90,14 +92,49 @@ def bare_physics_seconds(
     return time.perf_counter() - start
 
 
-def end_to_end_seconds(task: str, demos: int, workers: int, seed: int) -> tuple[float, int]:
+def _cpu_seconds() -> float:
+    """CPU time of this process and its finished children (the worker processes)."""
+    me, children = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return me.ru_utime + me.ru_stime + children.ru_utime + children.ru_stime
+
+
+def _steal_jiffies() -> tuple[int, int]:
+    """(stolen, total) CPU jiffies of the machine so far; (0, 0) where /proc/stat is missing.
+
+    On a virtual machine the hypervisor may run other guests on our cores: that time is
+    'steal', and it is why two workers can fall well short of twice one worker's rate here.
+    """
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]
+    except OSError:
+        return 0, 0
+    values = [int(v) for v in fields]
+    return (values[7] if len(values) > 7 else 0), sum(values[:8])
+
+
+@dataclass
+class EndToEnd:
+    seconds: float
+    cpu_seconds: float
+    steal_share: float
+    attempts: int
+
+
+def end_to_end(task: str, demos: int, workers: int, seed: int) -> EndToEnd:
     with tempfile.TemporaryDirectory() as tmp:
         request = GenerateRequest(
             GeneratorSpec(task), "train", demos, Path(tmp) / "bench.h5", seed, workers
         )
-        start = time.perf_counter()
+        steal0, total0 = _steal_jiffies()
+        cpu0, start = _cpu_seconds(), time.perf_counter()
         result = generate(request)
-        return time.perf_counter() - start, result.attempts
+        seconds, cpu = time.perf_counter() - start, _cpu_seconds() - cpu0
+        steal1, total1 = _steal_jiffies()
+        share = (steal1 - steal0) / (total1 - total0) if total1 > total0 else float("nan")
+        return EndToEnd(seconds, cpu, share, result.attempts)
 
 
 def main() -> None:
@@ -122,15 +159,20 @@ def main() -> None:
         rows.setdefault("in-process generation s/demo", []).append(total / args.demos)
         rows.setdefault("generation / bare physics", []).append(total / bare)
         for workers in args.workers:
-            seconds, attempts = end_to_end_seconds(args.task, args.demos, workers, seed)
-            rows.setdefault(f"`hdril generate` {workers} worker(s): demos/s", []).append(
-                args.demos / seconds
+            run = end_to_end(args.task, args.demos, workers, seed)
+            label = f"`hdril generate` {workers} worker(s)"
+            rows.setdefault(f"{label}: demos/s", []).append(args.demos / run.seconds)
+            rows.setdefault(f"{label}: min for {args.target} demos", []).append(
+                args.target * run.seconds / args.demos / 60
             )
-            rows.setdefault(
-                f"`hdril generate` {workers} worker(s): min for {args.target} demos", []
-            ).append(args.target * seconds / args.demos / 60)
+            rows.setdefault(f"{label}: CPU s/demo (all processes)", []).append(
+                run.cpu_seconds / args.demos
+            )
+            rows.setdefault(f"{label}: share of machine time stolen by the host", []).append(
+                run.steal_share
+            )
             rows.setdefault(f"expert success, {workers} worker(s)", []).append(
-                args.demos / attempts
+                args.demos / run.attempts
             )
     generator.close()
     print(f"task {args.task}, {args.demos} demos x {args.repeats} repeats")

@@ -21,6 +21,19 @@ POSE_COMPONENTS = ("x", "y", "z", "qx", "qy", "qz", "qw")
 GRIPPER_NAMES = ("right_gripper", "left_gripper")
 
 
+def check_config(
+    config: Any, *, ranges: tuple[str, ...] = (), non_negative: tuple[str, ...] = ()
+) -> None:
+    """Reject (low, high) ranges with low > high and negative magnitudes, naming the field."""
+    for name in ranges:
+        low, high = getattr(config, name)
+        if low > high:
+            raise ValueError(f"{name} range ({low}, {high}) has low > high")
+    for name in non_negative:
+        if getattr(config, name) < 0:
+            raise ValueError(f"{name} must be non-negative, got {getattr(config, name)}")
+
+
 @dataclass(frozen=True)
 class Success:
     ok: bool

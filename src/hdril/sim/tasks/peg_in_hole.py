@@ -39,7 +39,7 @@ from hdril.sim.primitives import (
     top_down,
 )
 from hdril.sim.scene import LEFT, RIGHT, BimanualScene
-from hdril.sim.tasks.base import Success, Task
+from hdril.sim.tasks.base import Success, Task, check_config
 
 Vec3 = tuple[float, float, float]
 WOOD = (0.55, 0.35, 0.2, 1.0)
@@ -189,13 +189,11 @@ class PegInHoleConfig:
     success_min_insertion: float = 0.02
 
     def __post_init__(self) -> None:
-        for name in ("start_dx", "start_dy", "start_yaw"):
-            low, high = getattr(self, name)
-            if low > high:
-                raise ValueError(f"{name} range ({low}, {high}) has low > high")
-        for name in ("grasp_height_noise", "place_noise", "action_noise", "move_clearance"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be non-negative, got {getattr(self, name)}")
+        check_config(
+            self,
+            ranges=("start_dx", "start_dy", "start_yaw"),
+            non_negative=("grasp_height_noise", "place_noise", "action_noise", "move_clearance"),
+        )
         if not 0 < self.insertion_depth < 2.0 * self.dock_table.slot_half[1]:
             raise ValueError(
                 f"insertion_depth {self.insertion_depth} must be in (0, slot depth "

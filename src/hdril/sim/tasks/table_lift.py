@@ -25,7 +25,7 @@ from hdril.sim.primitives import (
     Retract,
 )
 from hdril.sim.scene import BimanualScene
-from hdril.sim.tasks.base import Success, Task
+from hdril.sim.tasks.base import Success, Task, check_config
 
 
 @dataclass(frozen=True)
@@ -51,13 +51,11 @@ class TableLiftConfig:
     success_max_speed: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("start_dx", "start_dy", "start_yaw"):
-            low, high = getattr(self, name)
-            if low > high:
-                raise ValueError(f"{name} range ({low}, {high}) has low > high")
-        for name in ("grasp_height_noise", "place_noise", "action_noise", "move_clearance"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be non-negative, got {getattr(self, name)}")
+        check_config(
+            self,
+            ranges=("start_dx", "start_dy", "start_yaw"),
+            non_negative=("grasp_height_noise", "place_noise", "action_noise", "move_clearance"),
+        )
         if self.lift_height <= self.platform.top_height:
             raise ValueError(
                 f"lift_height {self.lift_height} must exceed the platform height "
