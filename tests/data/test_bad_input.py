@@ -130,3 +130,12 @@ def test_generate_into_a_corrupt_file_refuses_and_keeps_it(tmp_path: Path) -> No
     )
     assert_one_line_error(result, "not an HDF5 file")
     assert path.read_bytes() == b"\x00" * 100
+
+
+def test_file_in_use_by_a_writer_is_named_not_called_corrupt(tmp_path, table_lift_test) -> None:
+    path = copy_of(table_lift_test, tmp_path / "busy.h5")
+    with h5py.File(path, "r+"):
+        result = run_cli("dataset", "info", str(path))
+    if result.returncode == 0:
+        pytest.skip("HDF5 file locking is disabled in this environment")
+    assert_one_line_error(result, "in use by another process")

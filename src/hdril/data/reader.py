@@ -39,7 +39,12 @@ def _open(path: Path) -> Iterator[h5py.File]:
     except DatasetError:
         raise
     except OSError as exc:
-        reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
+        text = str(exc)
+        if "lock" in text.lower():
+            raise DatasetError(
+                f"{path}: in use by another process (HDF5 file lock); wait for it to finish"
+            ) from None
+        reason = text.split("(", 1)[-1].rstrip(")") if "(" in text else text
         raise DatasetError(f"{path}: truncated or corrupt HDF5 file ({reason})") from None
     try:
         yield handle
