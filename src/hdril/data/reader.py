@@ -40,7 +40,7 @@ def _open(path: Path) -> Iterator[h5py.File]:
         raise
     except OSError as exc:
         text = str(exc)
-        if "lock" in text.lower():
+        if "unable to lock file" in text.lower():
             raise DatasetError(
                 f"{path}: in use by another process (HDF5 file lock); wait for it to finish"
             ) from None
