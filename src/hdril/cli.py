@@ -211,11 +211,10 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from hdril.data.reader import DemoDataset
-    from hdril.data.replay import select_demo
     from hdril.report.plots import plot_demo_trajectories
 
     ds = DemoDataset(args.dataset)
-    demo = select_demo(ds, args.demo)
+    demo = ds.demo(args.demo)
     title = f"{ds.meta.task} {ds.meta.split} demo {args.demo} (index {int(demo['index'])})"
     out = plot_demo_trajectories(ds.meta, demo["states"], Path(args.out), title=title)
     print(f"{out}: wrote trajectory plot of demo {args.demo}")

@@ -83,3 +83,18 @@ def test_task_physics_defaults_are_recorded_and_overridable() -> None:
     assert (table["time_step"], table["substeps"]) == (0.01, 10)
     custom = GeneratorSpec("peg_in_hole", physics={"time_step": 0.01, "substeps": 10}).resolved()
     assert (custom["physics"]["time_step"], custom["physics"]["substeps"]) == (0.01, 10)
+
+
+def test_one_demo_read_alone_equals_its_row_of_the_whole_file(tmp_path: Path, table_lift_train):
+    shuffled = tmp_path / "shuffled.h5"
+    shuffled.write_bytes(table_lift_train.read_bytes())
+    with h5py.File(shuffled, "r+") as f:
+        order = np.array([5, 2, 7, 0, 1, 6, 3, 4])
+        for ds in f["demos"].values():
+            ds[...] = ds[...][order]
+    whole = DemoDataset(shuffled).load()
+    for k in (0, 3, 7):
+        one = DemoDataset(shuffled).demo(k)
+        assert int(one["index"]) == k
+        for name, values in one.items():
+            np.testing.assert_array_equal(values, whole.demo(k)[name], err_msg=name)

@@ -134,6 +134,16 @@ class DemoDataset:
                 data[name] = values[order]
         return DemoArrays(**data)
 
+    def demo(self, k: int) -> dict[str, np.ndarray]:
+        """The k-th demo in index order, reading only its own row of each field."""
+        n = self.meta.num_demos
+        if not 0 <= k < n:
+            raise DatasetError(f"{self.path}: no demo {k}; it holds demos 0..{n - 1}")
+        with _open(self.path) as handle:
+            demos = _group(self.path, handle, "demos")
+            row = int(np.argsort(_dataset(self.path, demos, "index")[:n], kind="stable")[k])
+            return {f.name: _dataset(self.path, demos, f.name)[row] for f in DEMO_FIELDS}
+
     def failures(self) -> list[tuple[int, int, str]]:
         with _open(self.path) as handle:
             group = _group(self.path, handle, "failures")

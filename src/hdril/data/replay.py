@@ -9,16 +9,8 @@ import numpy as np
 
 from hdril.data.generate import GeneratorSpec
 from hdril.data.reader import DemoDataset
-from hdril.errors import DatasetError
 from hdril.sim.render import Camera
 from hdril.sim.replay import playback_frames
-
-
-def select_demo(dataset: DemoDataset, k: int) -> dict[str, np.ndarray]:
-    n = len(dataset)
-    if not 0 <= k < n:
-        raise DatasetError(f"{dataset.path}: no demo {k}; it holds demos 0..{n - 1}")
-    return dataset.load().demo(k)
 
 
 def render_demo(
@@ -27,7 +19,7 @@ def render_demo(
     import imageio.v3 as iio
 
     dataset = DemoDataset(path)
-    demo = select_demo(dataset, k)
+    demo = dataset.demo(k)
     spec = GeneratorSpec.from_resolved(dataset.meta.generator_config)
     generator = spec.make_generator(visual=True)
     try:
@@ -49,7 +41,7 @@ class ReplayResult:
 def resimulate(path: Path, k: int) -> ReplayResult:
     """Run demo ``k`` again from (root seed, split, index, attempt) and compare its states."""
     dataset = DemoDataset(path)
-    demo = select_demo(dataset, k)
+    demo = dataset.demo(k)
     meta = dataset.meta
     generator = GeneratorSpec.from_resolved(meta.generator_config).make_generator()
     try:
