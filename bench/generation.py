@@ -62,21 +62,22 @@ def episode_and_commands(generator: DemoGenerator, seed: int, index: int):
     finally:
         scene.rebuild = original_rebuild  # type: ignore[method-assign]
     seconds = time.perf_counter() - start
-    # the first command per arm is the home pose sent while loading
-    targets = np.stack([np.stack(t[1:]) for t in log[-1].targets], axis=1)
+    targets = np.stack([np.stack(t) for t in log[-1].targets], axis=1)  # (T, 2, 7)
+    if targets.shape[0] != episode.states.shape[0]:
+        raise RuntimeError(f"logged {len(targets)} joint targets for {len(episode.states)} ticks")
     return episode, seconds, targets
 
 
 def bare_physics_seconds(
     generator: DemoGenerator, episode: Episode, targets: np.ndarray, seed: int, index: int
-) -> float:
+) -> tuple[float, bool]:
     """The same episode's physics alone: its joint targets and grasps replayed, no IK, no
     recording, no primitives, no file; only the stepping (and the motor calls) is timed."""
     scene, task = generator.scene, generator.task
     scene.rebuild()
     task.build(scene)
     task.setup(scene, task.sample_parameters(demo_rng(seed, "train", index, 0)))
-    table = task.object_bodies()[0]
+    bodies = task.object_bodies()
     start = time.perf_counter()
     for tick in range(targets.shape[0]):
         for arm, panda in enumerate(scene.arms):
@@ -88,8 +89,14 @@ def bare_physics_seconds(
         scene.step()
         for arm in (0, 1):
             if episode.gripper_closed[tick, arm]:
-                scene.try_attach(arm, table)
-    return time.perf_counter() - start
+                for body in bodies:  # the one its fingers touch (the recording has no body ids)
+                    if scene.try_attach(arm, body):
+                        break
+    seconds = time.perf_counter() - start
+    # Is it really the same episode? Every object's final position must match the recording.
+    final = episode.states[-1].reshape(-1, 7)[2:, :3]
+    positions = np.stack([scene.body_pose(body)[0] for body in bodies])
+    return seconds, bool(np.array_equal(positions, final))
 
 
 def _cpu_seconds() -> float:
@@ -151,10 +158,16 @@ def main() -> None:
     for repeat in range(args.repeats):
         seed = 1000 + repeat
         total = bare = 0.0
+        same = 0
         for index in range(args.demos):
             episode, seconds, targets = episode_and_commands(generator, seed, index)
             total += seconds
-            bare += bare_physics_seconds(generator, episode, targets, seed, index)
+            bare_seconds, identical = bare_physics_seconds(generator, episode, targets, seed, index)
+            bare += bare_seconds
+            same += identical
+        rows.setdefault("bare replay ended where the demo did (share of demos)", []).append(
+            same / args.demos
+        )
         rows.setdefault("bare physics s/demo", []).append(bare / args.demos)
         rows.setdefault("in-process generation s/demo", []).append(total / args.demos)
         rows.setdefault("generation / bare physics", []).append(total / bare)
