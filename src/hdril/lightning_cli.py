@@ -31,7 +31,6 @@ from lightning.pytorch.utilities.rank_zero import rank_zero_info, rank_zero_warn
 
 from hdril.data.datamodule import DemoDataModule
 from hdril.errors import HdrilError
-from hdril.models.base import DynamicsModel
 
 LogTo = Literal["csv", "tensorboard", "wandb"]
 _RUN_DIR_ENV = "HDRIL_RUN_DIR"
@@ -287,7 +286,8 @@ def main(argv: list[str]) -> int:
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
     try:
         HdrilCLI(
-            model_class=DynamicsModel,
+            # Any LightningModule with a ``data`` init argument: dynamics models and the planner.
+            model_class=LightningModule,
             datamodule_class=DemoDataModule,
             subclass_mode_model=True,
             seed_everything_default=0,
