@@ -37,6 +37,7 @@ from hdril.models.encoder import RecurrentEncoder
 from hdril.models.fc import Activation
 from hdril.models.graph import FeatureGraphAttention
 from hdril.models.latent import GaussianLatent
+from hdril.models.loading import CheckpointClassMixin
 from hdril.models.metrics import GroupedError, tick_error_cm
 from hdril.models.net import DynamicsNet, EncoderReads, NetOutput
 
@@ -48,7 +49,7 @@ def _require(ok: bool, message: str) -> None:
         raise HdrilError(message)
 
 
-class DynamicsModel(L.LightningModule):
+class DynamicsModel(CheckpointClassMixin, L.LightningModule):
     """Base of every dynamics model. Not a variant itself: configs pick a subclass.
 
     Args:
