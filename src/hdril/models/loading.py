@@ -45,9 +45,8 @@ def _import(class_path: str) -> type[L.LightningModule]:
     try:
         cls = getattr(importlib.import_module(module_name), name)
     except (ImportError, AttributeError, ValueError):
-        raise HdrilError(f"checkpoint names class {class_path!r}, which cannot be imported") from (
-            None
-        )
+        message = f"checkpoint names class {class_path!r}, which cannot be imported"
+        raise HdrilError(message) from None
     if not (isinstance(cls, type) and issubclass(cls, L.LightningModule)):
         raise HdrilError(f"checkpoint names {class_path!r}, which is not a LightningModule")
     return cls
