@@ -15,7 +15,8 @@ from hdril.lightning_cli import main
 from hdril.models import variants as V
 
 ROOT = Path(__file__).resolve().parents[2]
-CONFIGS = sorted(p for p in (ROOT / "conf").glob("*/*.yaml") if p.parent.name != "trainer")
+OVERLAYS = ("trainer", "scale")  # partial configs laid over a variant's
+CONFIGS = sorted(p for p in (ROOT / "conf").glob("*/*.yaml") if p.parent.name not in OVERLAYS)
 TINY = [
     "--model.init_args.hidden_size", "8",
     "--model.init_args.encoder_fc_layers", "2",
@@ -42,12 +43,13 @@ def test_every_variant_of_table_2_and_ode_has_a_config() -> None:
     names = {p.stem for p in CONFIGS if p.parent.name == "table_lift"}
     assert names == {
         "gru_gru", "res", "int", "resint", "gru_gru_multi", "res_multi", "int_multi",
-        "resint_multi", "ode",
+        "resint_multi", "ode", "planner",
     }  # fmt: skip
     assert {p.stem for p in CONFIGS if p.parent.name == "peg_in_hole"} == {
         "gru_gru",
         "resint",
         "resint_multi",
+        "planner",
     }
 
 

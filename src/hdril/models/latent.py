@@ -40,7 +40,10 @@ class GaussianLatent(nn.Module):
         self.log_variance_as_std = log_variance_as_std
         self.bound = bound
 
-    def forward(self, stats: Tensor, sample: bool) -> LatentSample:
+    def forward(
+        self, stats: Tensor, sample: bool, generator: torch.Generator | None = None
+    ) -> LatentSample:
+        """``generator`` draws the sampling noise (evaluation passes a seeded one)."""
         mean, raw = stats.chunk(2, dim=-1)
         if self.log_variance_as_std:
             limit = float(torch.tensor(self.bound / 2).exp())
@@ -51,6 +54,10 @@ class GaussianLatent(nn.Module):
             logvar = self.bound * torch.tanh(raw / self.bound)
             var = logvar.exp()
             std = (0.5 * logvar).exp()
-        z = mean + std * torch.randn_like(std) if sample else mean
+        if sample:
+            noise = torch.randn(std.shape, generator=generator, dtype=std.dtype, device=std.device)
+            z = mean + std * noise
+        else:
+            z = mean
         kl = 0.5 * (mean.square() + var - 1.0 - logvar).sum(dim=-1).mean()
         return LatentSample(z=z, mean=mean, std=std, kl=kl)

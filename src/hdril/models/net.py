@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import torch
 from torch import Tensor, nn
 
 from hdril.models.encoder import RecurrentEncoder
@@ -54,6 +55,7 @@ class DynamicsNet(nn.Module):
         steps: int,
         teacher_forcing: bool,
         sample: bool,
+        generator: torch.Generator | None = None,
     ) -> NetOutput:
         """Predict ``steps`` states after ``observed``; ``target`` feeds teacher forcing only."""
         if self.encoder_reads == "observed":
@@ -64,6 +66,6 @@ class DynamicsNet(nn.Module):
             enc = self.encoder(observed, target, steps)
         else:
             enc = self.encoder(observed, None, steps)
-        lat = self.latent(enc.stats, sample=sample)
+        lat = self.latent(enc.stats, sample=sample, generator=generator)
         pred = self.decoder(lat.z, steps)
         return NetOutput(pred, enc.next_states, lat.kl, lat.mean, lat.std)

@@ -1,0 +1,277 @@
+"""The planning model: which primitive comes next, read from the states observed so far.
+
+HDR-IL asks the planner at every primitive boundary: given the trajectory up to here (the start
+state at the first boundary, the previous primitive's states later), which primitive runs next,
+or is the task done. The samples are built from whole demonstrations, so the planner shares the
+DataModule of the single dynamics models: one sample per boundary of every demo (the start, each
+primitive's first tick, and the end, labelled "done"), its input the last ``history`` states
+before the boundary.
+
+Architecture (paper, design §5): the dynamics encoder (graph attention over the state's feature
+nodes, GRU, FC layers; no Res skip) into a deterministic latent, a one-step GRU decoder whose
+initial state is that latent, and FC layers to one logit per primitive plus "done". The decoder
+reads the window's last state (a zero input, as in the dynamics decoder, would leave its input
+weights without any use or gradient).
+
+The original's flaws, each a named option defaulting to the fix:
+
+* ``softmax_before_loss`` (default False): the original applied cross-entropy to softmax
+  outputs, which squashes the gradients; True keeps that.
+* ``first_state_only`` (default False): the original read only the first state of its input
+  sequence; True keeps that.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import lightning as L
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from hdril.data.spec import DataSpec
+from hdril.errors import HdrilError
+from hdril.models.fc import Activation, mlp
+from hdril.models.graph import FeatureGraphAttention
+from hdril.models.loading import CheckpointClassMixin
+
+DONE = "done"
+
+
+def boundary_ticks(spec: DataSpec) -> list[int]:
+    """Ticks at which the planner decides: each primitive's first tick, then the demo's end."""
+    return [start for start, _ in spec.primitive_bounds()] + [spec.num_ticks]
+
+
+def history_window(trajectory: Tensor, end: int, history: int, observed: int) -> Tensor:
+    """The ``history`` states before tick ``end`` of ``trajectory`` (B, T, F), left-padded.
+
+    At the first boundary (``end == 0``) only the observed start states exist. Missing early
+    states are filled with the first state, so every window has the same length.
+    """
+    stop = max(end, observed)
+    window = trajectory[:, max(0, stop - history) : stop]
+    missing = history - window.shape[1]
+    if missing > 0:
+        window = torch.cat([window[:, :1].expand(-1, missing, -1), window], dim=1)
+    return window
+
+
+class Planner(CheckpointClassMixin, L.LightningModule):
+    """Predicts the next primitive (or "done") from a window of raw states.
+
+    Args:
+        data: layout and normalisation of the data (filled by ``hdril fit`` from the DataModule).
+        hidden_size: GRU hidden size, FC width and latent size (paper: 512).
+        encoder_fc_layers: FC layers after the encoder GRU (paper: table lift 3, peg 9).
+        decoder_fc_layers: FC layers from the decoder GRU to the logits (paper: 4 / 8).
+        fc_activation: non-linearity between FC layers (``none``: the original's flaw).
+        encoder_lr: Adam learning rate of the encoder group (graph, GRU, FC).
+        decoder_lr: Adam learning rate of the decoder group.
+        weight_decay: Adam weight decay.
+        history: states the planner reads before each boundary (default: the longest primitive).
+        state_noise: standard deviation of Gaussian noise added to the normalised input states
+            in training, so the planner tolerates the dynamics models' prediction errors.
+        use_graph: graph attention over the feature nodes before the GRU (paper: yes).
+        gat_layers: attention layers (paper: 1).
+        gat_heads: attention heads (paper: 1).
+        gat_channels: channels per node and head.
+        gat_node_embedding: learned node identity appended to node values (0: paper).
+        gat_skip: also feed the raw state to the GRU next to the attention output.
+        softmax_before_loss: the original's flaw (see module docstring).
+        first_state_only: the original's flaw (see module docstring).
+    """
+
+    variant: ClassVar[str] = "planner"
+
+    def __init__(
+        self,
+        data: dict[str, Any] | None = None,
+        hidden_size: int = 512,
+        encoder_fc_layers: int = 3,
+        decoder_fc_layers: int = 4,
+        fc_activation: Activation = "relu",
+        encoder_lr: float = 5e-5,
+        decoder_lr: float = 5e-5,
+        weight_decay: float = 0.0,
+        history: int | None = None,
+        state_noise: float = 0.05,
+        use_graph: bool = True,
+        gat_layers: int = 1,
+        gat_heads: int = 1,
+        gat_channels: int = 1,
+        gat_node_embedding: int = 0,
+        gat_skip: bool = False,
+        softmax_before_loss: bool = False,
+        first_state_only: bool = False,
+    ) -> None:
+        super().__init__()
+        if data is None:
+            raise HdrilError(
+                "Planner: 'data' (the dataset layout) is missing; hdril fit links it from the "
+                "DataModule, by hand pass DemoDataModule(...).spec_dict"
+            )
+        for arg, value in (
+            ("hidden_size", hidden_size),
+            ("encoder_fc_layers", encoder_fc_layers),
+            ("decoder_fc_layers", decoder_fc_layers),
+            ("gat_layers", gat_layers),
+            ("gat_heads", gat_heads),
+            ("gat_channels", gat_channels),
+        ):
+            if not (isinstance(value, int) and value >= 1):
+                raise HdrilError(f"Planner: {arg} must be >= 1, got {value}")
+        for arg, value in (("encoder_lr", encoder_lr), ("decoder_lr", decoder_lr)):
+            if not value > 0:
+                raise HdrilError(f"Planner: {arg} must be positive, got {value}")
+        if weight_decay < 0 or state_noise < 0 or gat_node_embedding < 0:
+            raise HdrilError("Planner: weight_decay, state_noise, gat_node_embedding must be >= 0")
+        if history is not None and history < 1:
+            raise HdrilError(f"Planner: history must be >= 1 state, got {history}")
+        self.spec = DataSpec.from_dict(data)
+        self.history = int(history or max(self.spec.primitive_ticks))
+        self.save_hyperparameters()
+        f = self.spec.num_features
+        mean = torch.zeros(f) if self.spec.norm_mean is None else torch.tensor(self.spec.norm_mean)
+        std = torch.ones(f) if self.spec.norm_std is None else torch.tensor(self.spec.norm_std)
+        self.register_buffer("norm_mean", mean.float())
+        self.register_buffer("norm_std", std.float())
+        self.labels = [*self.spec.primitive_names, DONE]
+        self.graph = (
+            FeatureGraphAttention(
+                f,
+                layers=gat_layers,
+                heads=gat_heads,
+                channels=gat_channels,
+                node_embedding=gat_node_embedding,
+                skip=gat_skip,
+            )
+            if use_graph
+            else None
+        )
+        gru_in = self.graph.out_dim if self.graph is not None else f
+        self.encoder_gru = nn.GRU(gru_in, hidden_size, batch_first=True)
+        self.encoder_fc = mlp(
+            hidden_size, hidden_size, hidden_size, encoder_fc_layers, fc_activation
+        )
+        self.decoder_gru = nn.GRU(f, hidden_size, batch_first=True)
+        self.decoder_fc = mlp(
+            hidden_size, hidden_size, len(self.labels), decoder_fc_layers, fc_activation
+        )
+        n = len(self.labels)
+        for stage in ("val", "test"):
+            self.register_buffer(f"{stage}_confusion", torch.zeros(n, n), persistent=False)
+
+    # -- the network -----------------------------------------------------------------------
+    def forward(self, window: Tensor) -> Tensor:
+        """Logits (B, P + 1) from a window of normalised states (B, H, F)."""
+        if self.hparams.first_state_only:
+            window = window[:, :1]
+        x = self.graph(window) if self.graph is not None else window
+        _, h = self.encoder_gru(x)
+        latent = self.encoder_fc(h[-1])
+        out, _ = self.decoder_gru(window[:, -1:], latent.unsqueeze(0))
+        return self.decoder_fc(out[:, 0])
+
+    def normalize(self, states: Tensor) -> Tensor:
+        return (states - self.norm_mean) / self.norm_std
+
+    @torch.no_grad()
+    def predict_next(self, trajectory: Tensor, end: int) -> Tensor:
+        """Probabilities (B, P + 1) of what follows tick ``end`` of raw ``trajectory`` (B, T, F)."""
+        window = history_window(self.normalize(trajectory), end, self.history, self.spec.observed)
+        return self(window).softmax(dim=-1)
+
+    # -- samples ---------------------------------------------------------------------------
+    def boundary_samples(self, states: Tensor) -> tuple[Tensor, Tensor]:
+        """Windows (B * (P + 1), H, F) and labels from whole demos (B, T, F), raw states."""
+        normalised = self.normalize(states)
+        windows, labels = [], []
+        for label, tick in enumerate(boundary_ticks(self.spec)):
+            windows.append(history_window(normalised, tick, self.history, self.spec.observed))
+            labels.append(torch.full((states.shape[0],), label, dtype=torch.long))
+        return torch.cat(windows), torch.cat(labels).to(states.device)
+
+    def loss(self, logits: Tensor, labels: Tensor) -> Tensor:
+        if self.hparams.softmax_before_loss:
+            return F.cross_entropy(logits.softmax(dim=-1), labels)
+        return F.cross_entropy(logits, labels)
+
+    # -- Lightning hooks -------------------------------------------------------------------
+    def training_step(self, batch: dict[str, Any], batch_idx: int) -> Tensor:
+        windows, labels = self.boundary_samples(batch["states"])
+        noise = self.hparams.state_noise
+        if noise > 0:
+            windows = windows + noise * torch.randn_like(windows)
+        logits = self(windows)
+        loss = self.loss(logits, labels)
+        accuracy = (logits.argmax(dim=-1) == labels).float().mean()
+        size = batch["states"].shape[0]
+        self.log("train/loss", loss, prog_bar=True, batch_size=size)
+        self.log("train/accuracy", accuracy, batch_size=size, on_step=False, on_epoch=True)
+        return loss
+
+    def _evaluate(self, batch: dict[str, Any], stage: str) -> None:
+        windows, labels = self.boundary_samples(batch["states"])
+        logits = self(windows)
+        predicted = logits.argmax(dim=-1)
+        size = batch["states"].shape[0]
+        self.log(f"{stage}/loss", self.loss(logits, labels), batch_size=size, sync_dist=True)
+        self.log(
+            f"{stage}/accuracy",
+            (predicted == labels).float().mean(),
+            prog_bar=True,
+            batch_size=size,
+            sync_dist=True,
+        )
+        n = len(self.labels)
+        counts = torch.bincount(labels * n + predicted, minlength=n * n).reshape(n, n)
+        confusion = getattr(self, f"{stage}_confusion")
+        confusion += counts.to(confusion)
+
+    def _end(self, stage: str) -> None:
+        confusion = getattr(self, f"{stage}_confusion")
+        if self.trainer.world_size > 1:
+            confusion = self.trainer.strategy.reduce(confusion, reduce_op="sum")
+        self.confusion = {"labels": list(self.labels), "matrix": confusion.long().tolist()}
+        getattr(self, f"{stage}_confusion").zero_()
+
+    def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        self._evaluate(batch, "val")
+
+    def on_validation_epoch_end(self) -> None:
+        self._end("val")
+
+    def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        self._evaluate(batch, "test")
+
+    def on_test_epoch_end(self) -> None:
+        self._end("test")
+        if self.trainer.is_global_zero:
+            print(format_confusion(self.confusion["labels"], self.confusion["matrix"]))
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        encoder = [*self.encoder_gru.parameters(), *self.encoder_fc.parameters()]
+        if self.graph is not None:
+            encoder += list(self.graph.parameters())
+        decoder = [*self.decoder_gru.parameters(), *self.decoder_fc.parameters()]
+        hp = self.hparams
+        return torch.optim.Adam(
+            [
+                {"params": encoder, "lr": hp.encoder_lr, "name": "encoder"},
+                {"params": decoder, "lr": hp.decoder_lr, "name": "decoder"},
+            ],
+            weight_decay=hp.weight_decay,
+        )
+
+
+def format_confusion(labels: list[str], matrix: list[list[int]]) -> str:
+    """A plain-text confusion matrix: rows are the true label, columns the predicted one."""
+    width = max(6, *(len(name) for name in labels)) + 1
+    head = "true \\ pred".ljust(width) + "".join(name[:width].rjust(width) for name in labels)
+    rows = [
+        name.ljust(width) + "".join(str(v).rjust(width) for v in row)
+        for name, row in zip(labels, matrix)
+    ]
+    return "\n".join([head, *rows])
