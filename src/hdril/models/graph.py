@@ -9,6 +9,7 @@ computes ``e_uv = LeakyReLU(a^T [W h_u || W h_v])``, ``alpha = softmax_v(e_uv)``
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 from torch_geometric.nn import DenseGATConv
 
@@ -59,6 +60,33 @@ class FeatureGraphAttention(nn.Module):
         self.act = nn.ELU()
         self.register_buffer("adj", torch.ones(num_nodes, num_nodes), persistent=False)
         self.out_dim = num_nodes * channels * heads + (num_nodes if skip else 0)
+
+    @torch.no_grad()
+    def attention_weights(self, x: Tensor) -> list[Tensor]:
+        """The attention coefficients ``alpha`` of every layer for states ``x`` (..., N).
+
+        Returns one tensor (B, heads, N, N) per layer, B the flattened leading dims of ``x``;
+        entry ``[b, k, u, v]`` is Eq. (3)'s alpha_uv of head k: how much node u takes from its
+        neighbour v, so every row sums to 1. ``forward`` never exposes these (DenseGATConv
+        keeps them local), and reports need them to show which features the model attends to;
+        this recomputes them from the layers' own parameters, in the same order as ``forward``.
+        """
+        h = x.reshape(-1, self.num_nodes, 1)
+        if self.embedding is not None:
+            h = torch.cat([h, self.embedding.expand(h.shape[0], -1, -1)], dim=-1)
+        weights: list[Tensor] = []
+        for k, conv in enumerate(self.convs):
+            if k:
+                h = self.act(h)
+            b, n, _ = h.shape
+            wh = conv.lin(h).view(b, n, conv.heads, conv.out_channels)
+            src = (wh * conv.att_src).sum(-1)  # (B, N, H): a's half for the neighbour v
+            dst = (wh * conv.att_dst).sum(-1)  # (B, N, H): a's half for the updated node u
+            e = F.leaky_relu(dst.unsqueeze(2) + src.unsqueeze(1), conv.negative_slope)
+            e = e.masked_fill(self.adj.unsqueeze(-1) == 0, float("-inf"))
+            weights.append(e.softmax(dim=2).permute(0, 3, 1, 2).contiguous())
+            h = conv(h, self.adj)
+        return weights
 
     def forward(self, x: Tensor) -> Tensor:
         lead = x.shape[:-1]

@@ -4,29 +4,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from hdril.data.schema import DatasetMeta
 
 COMPONENTS = ("x", "y", "z", "qx", "qy", "qz", "qw")
 
 
-def plot_demo_trajectories(
-    meta: DatasetMeta, states: np.ndarray, out: Path, *, title: str | None = None
-) -> Path:
+def demo_figure(meta: DatasetMeta, states: np.ndarray, *, title: str | None = None) -> Figure:
     """Every state feature against time, one row per entity, primitive boundaries marked."""
     entities = meta.entity_names
     seconds = float(meta.generator_config["physics"]["time_step"]) * int(
         meta.generator_config["physics"]["substeps"]
     )
     t = np.arange(states.shape[0]) * seconds
-    fig, axes = plt.subplots(
-        len(entities), 2, figsize=(12, 2.4 * len(entities)), sharex=True, squeeze=False
-    )
+    fig = Figure(figsize=(12, 2.4 * len(entities)))
+    axes = fig.subplots(len(entities), 2, sharex=True, squeeze=False)
     boundaries = np.cumsum(meta.primitive_ticks)[:-1] * seconds
     starts = np.concatenate([[0.0], boundaries])
     for row, entity in enumerate(entities):
@@ -51,7 +45,14 @@ def plot_demo_trajectories(
         ax.set_xlabel("time (s)")
     fig.suptitle(title or f"{meta.task}: one demonstration", y=1.0)
     fig.tight_layout()
+    return fig
+
+
+def plot_demo_trajectories(
+    meta: DatasetMeta, states: np.ndarray, out: Path, *, title: str | None = None
+) -> Path:
+    """:func:`demo_figure` written to ``out`` (PNG)."""
+    fig = demo_figure(meta, states, title=title)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
     return out

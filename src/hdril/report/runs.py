@@ -1,0 +1,612 @@
+"""Evaluation directories and training curves as typed records.
+
+``hdril evaluate`` writes one directory per variant (``evaluation.json``, ``projections.npz``,
+``rollouts/*.gif``); ``hdril fit`` writes the training run (``metrics.csv``, ``config.yaml``) the
+evaluation points back to. Reports, notebooks and the wandb export all read them through
+:func:`load_runs`, so the checks on the files (schema number, required fields, array shapes) are
+made once and a bad file is named in one :class:`~hdril.errors.HdrilError` line instead of
+surfacing later as a KeyError inside a plot.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import zipfile
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hdril.errors import HdrilError
+
+SCHEMA = 1
+EVALUATION_FILE = "evaluation.json"
+PROJECTIONS_FILE = "projections.npz"
+COMPARISON_FILE = "comparison.json"
+_PROJECTION_KEYS = (
+    "index",
+    "demo",
+    "mean",
+    "std",
+    "primitive",
+    "true_primitive",
+    "feature_names",
+    "primitive_names",
+)
+
+
+# -- records ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ErrorTable:
+    """Trajectory error in cm per primitive (or per phase for peg-in-hole): mean and one s.d."""
+
+    group_by: str
+    names: tuple[str, ...]
+    mean_cm: tuple[float, ...]
+    std_cm: tuple[float, ...]
+    all_mean_cm: float
+    all_std_cm: float
+
+    def as_dict(self) -> dict[str, tuple[float, float]]:
+        """``name -> (mean, std)``, with ``"all"`` last."""
+        out = {n: (m, s) for n, m, s in zip(self.names, self.mean_cm, self.std_cm)}
+        out["all"] = (self.all_mean_cm, self.all_std_cm)
+        return out
+
+
+@dataclass(frozen=True)
+class SuccessRate:
+    """Closed-loop task successes over trials, with a 95 % interval for the rate."""
+
+    successes: int
+    trials: int
+    rate: float
+    ci95: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """One simulated execution of a test start; ``gif`` is resolved (None when not recorded)."""
+
+    index: int
+    success: bool
+    reason: str
+    replanned_success: bool | None
+    gif: Path | None
+
+
+@dataclass(frozen=True)
+class Confusion:
+    """Planner confusion matrix: ``matrix[i][j]`` ticks of true label i predicted as j."""
+
+    labels: tuple[str, ...]
+    matrix: np.ndarray
+
+
+@dataclass(frozen=True)
+class Projections:
+    """Predicted vs demonstrated trajectories of the test starts (``projections.npz``)."""
+
+    index: np.ndarray  # (N,) demo indices
+    demo: np.ndarray  # (N, T, F) demonstrated states
+    mean: np.ndarray  # (N, T, F) predicted mean (observed first state copied in)
+    std: np.ndarray  # (N, T, F) spread over latent samples (zeros when deterministic)
+    primitive: np.ndarray  # (N, T) predicted primitive id per tick, -1 past the predicted end
+    true_primitive: np.ndarray  # (T,)
+    feature_names: tuple[str, ...]
+    primitive_names: tuple[str, ...]
+
+    @property
+    def num_ticks(self) -> int:
+        return int(self.demo.shape[1])
+
+    def feature_index(self, name: str) -> int:
+        try:
+            return self.feature_names.index(name)
+        except ValueError:
+            raise HdrilError(
+                f"no feature {name!r}; the projections have {list(self.feature_names)}"
+            ) from None
+
+    def boundaries(self) -> list[tuple[int, int, str]]:
+        """``(start, end, name)`` of each run of equal ``true_primitive`` ticks."""
+        out: list[tuple[int, int, str]] = []
+        start = 0
+        tp = self.true_primitive
+        for t in range(1, len(tp) + 1):
+            if t == len(tp) or tp[t] != tp[start]:
+                p = int(tp[start])
+                name = self.primitive_names[p] if 0 <= p < len(self.primitive_names) else str(p)
+                out.append((start, t, name))
+                start = t
+        return out
+
+
+@dataclass(frozen=True)
+class Series:
+    """One logged metric: the steps and epochs it was logged at and its values."""
+
+    step: np.ndarray
+    epoch: np.ndarray
+    value: np.ndarray
+
+
+@dataclass(frozen=True)
+class Curves:
+    """The metrics of a training run's ``metrics.csv`` (and of earlier parts, when resumed)."""
+
+    path: Path
+    series: Mapping[str, Series]
+
+    @property
+    def names(self) -> list[str]:
+        return sorted(self.series)
+
+    def get(self, name: str) -> Series | None:
+        return self.series.get(name)
+
+
+@dataclass
+class EvalRun:
+    """One evaluation directory, checked and resolved; what every report is drawn from."""
+
+    path: Path
+    task: str
+    label: str
+    variant: str
+    uses_planner: bool
+    checkpoint: Path | None
+    planner_checkpoint: Path | None
+    train_run: Path | None
+    planner_run: Path | None
+    test_path: str | None
+    num_starts: int
+    samples: int
+    seed: int
+    errors: ErrorTable | None
+    open_loop: SuccessRate | None
+    replanned: SuccessRate | None
+    planner_accuracy: float | None
+    planner_confusion: Confusion | None
+    rollouts: list[Rollout]
+    command: str
+    versions: dict[str, str]
+    created: str
+    wall_s: float | None
+    study: str
+    train_seed: int | None = None
+    projections: Projections | None = None
+    curves: Curves | None = None
+    raw: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def seed_tag(self) -> str:
+        """``seed<k>``: the training seed when the training run is known, else the eval seed."""
+        return f"seed{self.train_seed if self.train_seed is not None else self.seed}"
+
+    @property
+    def is_reference(self) -> bool:
+        """The scripted expert: shown for reference, never "best" in a comparison."""
+        return self.variant == "expert"
+
+
+# -- small helpers ------------------------------------------------------------------------------
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval: stays inside [0, 1] and is sensible at 0/n and n/n, where the
+    normal approximation collapses to a zero-width interval."""
+    if trials <= 0:
+        return (0.0, 1.0)
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == trials else min(1.0, centre + half)
+    return (low, high)
+
+
+def _need(data: Mapping[str, Any], key: str, where: str) -> Any:
+    if key not in data:
+        raise HdrilError(f"{where}: missing field {key!r}")
+    return data[key]
+
+
+def _number(value: Any, where: str, key: str, allow_none: bool = False) -> float | None:
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise HdrilError(f"{where}: field {key!r} must be a number, got {value!r}")
+    return float(value)
+
+
+def _resolve(base: Path, value: Any, where: str, key: str) -> Path | None:
+    """A path from the file: relative ones point inside the evaluation dir when such a file is
+    there, else they are taken as given (relative to where the command runs)."""
+    if value is None or value == "":
+        return None
+    if not isinstance(value, str):
+        raise HdrilError(f"{where}: field {key!r} must be a path string or null, got {value!r}")
+    p = Path(value)
+    if p.is_absolute():
+        return p
+    inside = base / p
+    if inside.exists() or not p.exists():
+        return inside
+    return p
+
+
+def _success(value: Any, where: str, key: str) -> SuccessRate | None:
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        raise HdrilError(f"{where}: success.{key} must be an object or null")
+    ctx = f"{where}: success.{key}"
+    successes = int(_number(_need(value, "successes", ctx), ctx, "successes") or 0)
+    trials = int(_number(_need(value, "trials", ctx), ctx, "trials") or 0)
+    if trials < 0 or not 0 <= successes <= max(trials, 0):
+        raise HdrilError(f"{ctx}: {successes} successes of {trials} trials is impossible")
+    rate = value.get("rate")
+    rate = successes / trials if rate is None and trials else float(rate or 0.0)
+    ci = value.get("ci95")
+    if ci is None:
+        ci95 = wilson_interval(successes, trials)
+    elif isinstance(ci, Sequence) and len(ci) == 2:
+        ci95 = (float(ci[0]), float(ci[1]))
+    else:
+        raise HdrilError(f"{ctx}: ci95 must be [low, high], got {ci!r}")
+    return SuccessRate(successes, trials, float(rate), ci95)
+
+
+def _errors(value: Any, where: str) -> ErrorTable | None:
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        raise HdrilError(f"{where}: 'errors' must be an object or null")
+    ctx = f"{where}: errors"
+    names = tuple(str(n) for n in _need(value, "names", ctx))
+    mean = tuple(float(v) for v in _need(value, "mean_cm", ctx))
+    std = tuple(float(v) for v in _need(value, "std_cm", ctx))
+    if not (len(names) == len(mean) == len(std)):
+        raise HdrilError(
+            f"{ctx}: names, mean_cm and std_cm differ in length "
+            f"({len(names)}, {len(mean)}, {len(std)})"
+        )
+    return ErrorTable(
+        group_by=str(value.get("group_by", "primitive")),
+        names=names,
+        mean_cm=mean,
+        std_cm=std,
+        all_mean_cm=float(_number(_need(value, "all_mean_cm", ctx), ctx, "all_mean_cm") or 0.0),
+        all_std_cm=float(_number(_need(value, "all_std_cm", ctx), ctx, "all_std_cm") or 0.0),
+    )
+
+
+def _rollouts(value: Any, base: Path, where: str) -> list[Rollout]:
+    if value is None:
+        return []
+    if not isinstance(value, list):
+        raise HdrilError(f"{where}: 'rollouts' must be a list")
+    out = []
+    for k, item in enumerate(value):
+        ctx = f"{where}: rollouts[{k}]"
+        if not isinstance(item, Mapping):
+            raise HdrilError(f"{ctx}: must be an object")
+        replanned = item.get("replanned_success")
+        out.append(
+            Rollout(
+                index=int(_number(_need(item, "index", ctx), ctx, "index") or 0),
+                success=bool(_need(item, "success", ctx)),
+                reason=str(item.get("reason") or ""),
+                replanned_success=None if replanned is None else bool(replanned),
+                gif=_resolve(base, item.get("gif"), ctx, "gif"),
+            )
+        )
+    return out
+
+
+def _confusion(value: Any, where: str) -> Confusion | None:
+    if value is None:
+        return None
+    ctx = f"{where}: planner_confusion"
+    if not isinstance(value, Mapping):
+        raise HdrilError(f"{ctx}: must be an object or null")
+    labels = tuple(str(v) for v in _need(value, "labels", ctx))
+    try:
+        matrix = np.asarray(_need(value, "matrix", ctx), dtype=float)
+    except (TypeError, ValueError):
+        raise HdrilError(f"{ctx}: matrix is not a rectangular list of numbers") from None
+    if matrix.shape != (len(labels), len(labels)):
+        raise HdrilError(f"{ctx}: matrix is {matrix.shape}, expected {len(labels)} x same")
+    return Confusion(labels, matrix)
+
+
+# -- projections --------------------------------------------------------------------------------
+def load_projections(path: str | Path) -> Projections:
+    """Read and shape-check ``projections.npz`` (no pickles: the arrays are plain)."""
+    path = Path(path)
+    if not path.is_file():
+        raise HdrilError(f"{path}: no such projections file")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            missing = [k for k in _PROJECTION_KEYS if k not in npz.files]
+            if missing:
+                raise HdrilError(f"{path}: missing array(s) {', '.join(missing)}")
+            arrays = {k: npz[k] for k in _PROJECTION_KEYS}
+    except HdrilError:
+        raise
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+        raise HdrilError(
+            f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})"
+        ) from None
+    demo, mean, std = arrays["demo"], arrays["mean"], arrays["std"]
+    if demo.ndim != 3:
+        raise HdrilError(f"{path}: 'demo' must be (N, T, F), got shape {demo.shape}")
+    n, t, f = demo.shape
+    for key, want in (
+        ("mean", (n, t, f)),
+        ("std", (n, t, f)),
+        ("index", (n,)),
+        ("primitive", (n, t)),
+        ("true_primitive", (t,)),
+        ("feature_names", (f,)),
+    ):
+        if arrays[key].shape != want:
+            raise HdrilError(f"{path}: '{key}' has shape {arrays[key].shape}, expected {want}")
+    if arrays["primitive_names"].ndim != 1:
+        raise HdrilError(f"{path}: 'primitive_names' must be 1-D")
+    return Projections(
+        index=arrays["index"].astype(np.int64),
+        demo=demo.astype(np.float32),
+        mean=mean.astype(np.float32),
+        std=std.astype(np.float32),
+        primitive=arrays["primitive"].astype(np.int64),
+        true_primitive=arrays["true_primitive"].astype(np.int64),
+        feature_names=tuple(str(v) for v in arrays["feature_names"]),
+        primitive_names=tuple(str(v) for v in arrays["primitive_names"]),
+    )
+
+
+# -- training curves ----------------------------------------------------------------------------
+def _float(text: str | None) -> float:
+    if text is None or text == "":
+        return math.nan
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def load_curves(run_dir: str | Path) -> Curves:
+    """Every column of a training run's CSVLogger output, NaN rows dropped per column.
+
+    Lightning writes train and val metrics on separate, interleaved rows; a resumed ``fit``
+    keeps the earlier file as ``metrics.partN.csv``, read first so the curve is whole.
+    """
+    run_dir = Path(run_dir)
+    main = run_dir / "metrics.csv"
+    if not main.is_file():
+        raise HdrilError(f"{run_dir}: no metrics.csv (is it a training run directory?)")
+    parts = sorted(
+        run_dir.glob("metrics.part*.csv"),
+        key=lambda p: int("".join(c for c in p.stem if c.isdigit()) or 0),
+    )
+    columns: dict[str, list[tuple[float, float, float]]] = {}
+    for path in [*parts, main]:
+        with path.open(newline="") as handle:
+            reader = csv.DictReader(handle)
+            if not reader.fieldnames or "step" not in reader.fieldnames:
+                raise HdrilError(f"{path}: not a Lightning metrics.csv (no 'step' column)")
+            for row in reader:
+                step, epoch = _float(row.get("step")), _float(row.get("epoch"))
+                for name, text in row.items():
+                    if name in ("step", "epoch") or name is None:
+                        continue
+                    value = _float(text)
+                    if not math.isnan(value):
+                        columns.setdefault(name, []).append((step, epoch, value))
+    series = {
+        name: Series(
+            step=np.array([r[0] for r in rows]),
+            epoch=np.array([r[1] for r in rows]),
+            value=np.array([r[2] for r in rows]),
+        )
+        for name, rows in columns.items()
+    }
+    return Curves(main, series)
+
+
+def _train_seed(run_dir: Path | None) -> int | None:
+    if run_dir is None:
+        return None
+    config = run_dir / "config.yaml"
+    if not config.is_file():
+        return None
+    import yaml
+
+    try:
+        data = yaml.safe_load(config.read_text()) or {}
+    except yaml.YAMLError:
+        return None
+    seed = data.get("seed_everything") if isinstance(data, dict) else None
+    return int(seed) if isinstance(seed, int) and not isinstance(seed, bool) else None
+
+
+# -- evaluation directories ---------------------------------------------------------------------
+def load_run(path: str | Path, study: str | None = None) -> EvalRun:
+    """Load one evaluation directory (``evaluation.json`` + optional projections and curves)."""
+    path = Path(path)
+    if not path.exists():
+        raise HdrilError(f"{path}: no such evaluation directory")
+    if not path.is_dir():
+        raise HdrilError(f"{path}: not a directory (expected an evaluation directory)")
+    file = path / EVALUATION_FILE
+    if not file.is_file():
+        raise HdrilError(f"{path}: no {EVALUATION_FILE} (not an evaluation directory)")
+    try:
+        data = json.loads(file.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise HdrilError(f"{file}: not valid JSON ({exc})") from None
+    where = str(file)
+    if not isinstance(data, dict):
+        raise HdrilError(f"{where}: expected a JSON object")
+    schema = data.get("schema")
+    if schema != SCHEMA:
+        raise HdrilError(
+            f"{where}: schema {schema!r} is not supported (this hdril reads schema {SCHEMA})"
+        )
+    success = data.get("success") or {}
+    if not isinstance(success, Mapping):
+        raise HdrilError(f"{where}: 'success' must be an object")
+    accuracy = _number(data.get("planner_accuracy"), where, "planner_accuracy", allow_none=True)
+    train_run = _resolve(path, data.get("train_run"), where, "train_run")
+    run = EvalRun(
+        path=path,
+        task=str(_need(data, "task", where)),
+        label=str(data.get("label") or data.get("variant") or path.name),
+        variant=str(_need(data, "variant", where)),
+        uses_planner=bool(data.get("uses_planner", False)),
+        checkpoint=_resolve(path, data.get("checkpoint"), where, "checkpoint"),
+        planner_checkpoint=_resolve(
+            path, data.get("planner_checkpoint"), where, "planner_checkpoint"
+        ),
+        train_run=train_run,
+        planner_run=_resolve(path, data.get("planner_run"), where, "planner_run"),
+        test_path=data.get("test_path"),
+        num_starts=int(_number(data.get("num_starts", 0), where, "num_starts") or 0),
+        samples=int(_number(data.get("samples", 1), where, "samples") or 0),
+        seed=int(_number(data.get("seed", 0), where, "seed") or 0),
+        errors=_errors(data.get("errors"), where),
+        open_loop=_success(success.get("open_loop"), where, "open_loop"),
+        replanned=_success(success.get("replanned"), where, "replanned"),
+        planner_accuracy=accuracy,
+        planner_confusion=_confusion(data.get("planner_confusion"), where),
+        rollouts=_rollouts(data.get("rollouts"), path, where),
+        command=str(data.get("command") or ""),
+        versions={str(k): str(v) for k, v in (data.get("versions") or {}).items()},
+        created=str(data.get("created") or ""),
+        wall_s=_number(data.get("wall_s"), where, "wall_s", allow_none=True),
+        study=study or path.parent.name or "runs",
+        train_seed=_train_seed(train_run),
+        raw=data,
+    )
+    projections = path / PROJECTIONS_FILE
+    if projections.exists():
+        run.projections = load_projections(projections)
+    if train_run is not None and (train_run / "metrics.csv").is_file():
+        run.curves = load_curves(train_run)
+    return run
+
+
+def _study_of(folder: Path) -> str:
+    """The study a folder of evaluations belongs to: what its (or its parent's)
+    ``comparison.json`` says (``study``, else ``<task>-<scale>`` of a ``hdril reproduce``
+    output), else the folder's name, or its parent's for an ``eval`` folder."""
+    folder = folder.resolve()
+    for candidate in (folder, folder.parent):
+        comparison = candidate / COMPARISON_FILE
+        if comparison.is_file():
+            data = _read_comparison(comparison)
+            if isinstance(data.get("study"), str) and data["study"]:
+                return data["study"]
+            if data.get("task") and data.get("scale"):  # as reproduce names its default folder
+                return f"{data['task']}-{data['scale']}"
+    if folder.name == "eval" and folder.parent.name:
+        return folder.parent.name
+    return folder.name or "runs"
+
+
+def _read_comparison(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def _members(folder: Path) -> list[Path]:
+    """Evaluation dirs inside ``folder``: those its ``comparison.json`` lists (a reproduce
+    output), else its subfolders holding an ``evaluation.json``, else those of ``folder/eval``."""
+    comparison = folder / COMPARISON_FILE
+    if comparison.is_file():
+        listed = _read_comparison(comparison).get("evaluations")
+        if isinstance(listed, list) and listed:
+            dirs = []
+            for item in listed:
+                d = _resolve(folder, item, str(comparison), "evaluations")
+                if d is not None and not (d / EVALUATION_FILE).is_file():
+                    # written relative to where reproduce ran; try inside the folder by name
+                    d = folder / "eval" / Path(str(item)).name
+                if d is not None and (d / EVALUATION_FILE).is_file():
+                    dirs.append(d)
+            if dirs:
+                return dirs
+    for base in (folder, folder / "eval"):
+        if base.is_dir():
+            dirs = sorted(
+                d for d in base.iterdir() if d.is_dir() and (d / EVALUATION_FILE).is_file()
+            )
+            if dirs:
+                return dirs
+    return []
+
+
+def find_eval_dirs(paths: Iterable[str | Path]) -> list[tuple[Path, str]]:
+    """``(evaluation dir, study)`` for each RUN: an evaluation dir, or a folder whose direct
+    subfolders are (``runs/demo/eval``, a ``hdril reproduce`` output). Duplicates dropped."""
+    found: list[tuple[Path, str]] = []
+    seen: set[Path] = set()
+    for raw in paths:
+        p = Path(raw)
+        if not p.exists():
+            raise HdrilError(f"{p}: no such run or folder")
+        if not p.is_dir():
+            raise HdrilError(f"{p}: not a directory (expected an evaluation directory)")
+        if (p / EVALUATION_FILE).is_file():
+            dirs, study = [p], _study_of(p.resolve().parent)
+        else:
+            dirs, study = _members(p), _study_of(p)
+            if not dirs:
+                raise HdrilError(
+                    f"{p}: no {EVALUATION_FILE} in it or in its subfolders "
+                    "(pass evaluation directories, or a folder of them)"
+                )
+        for d in dirs:
+            key = d.resolve()
+            if key not in seen:
+                seen.add(key)
+                found.append((d, study))
+    if not found:
+        raise HdrilError("no runs given")
+    return found
+
+
+def load_runs(paths: Iterable[str | Path], study: str | None = None) -> list[EvalRun]:
+    """All evaluation directories named by ``paths`` (see :func:`find_eval_dirs`)."""
+    return [load_run(d, study or s) for d, s in find_eval_dirs(paths)]
+
+
+def display_names(runs: Sequence[EvalRun]) -> list[str]:
+    """Unique row names: the label, with the seed (then the folder) added where labels repeat."""
+    names = [r.label for r in runs]
+    for label in {n for n in names if names.count(n) > 1}:
+        idx = [k for k, n in enumerate(names) if n == label]
+        tagged = [f"{label} ({runs[k].seed_tag})" for k in idx]
+        if len(set(tagged)) < len(tagged):
+            tagged = [f"{label} ({runs[k].path.name})" for k in idx]
+        if len(set(tagged)) < len(tagged):
+            tagged = [f"{label} #{j + 1}" for j in range(len(idx))]
+        for k, name in zip(idx, tagged):
+            names[k] = name
+    return names
+
+
+def group_by_task(runs: Sequence[EvalRun]) -> dict[str, list[EvalRun]]:
+    """Runs per task, in the order given: a comparison only means something within one task."""
+    out: dict[str, list[EvalRun]] = {}
+    for run in runs:
+        out.setdefault(run.task, []).append(run)
+    return out

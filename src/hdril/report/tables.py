@@ -1,0 +1,195 @@
+"""The paper-style comparison tables, as data: rendered to HTML, Markdown and wandb alike.
+
+The per-primitive error table (appendix Table 2; by phase for peg-in-hole, Table 3) has one row
+per variant and one column per primitive plus ``all``, the best (lowest) mean of each column
+marked. The scripted expert, when evaluated, is a reference row and never marked best: its
+"prediction" is the demonstration itself.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from hdril.report.runs import EvalRun, SuccessRate, display_names, group_by_task
+
+# Appendix Table 2 (table lift, by primitive) and Table 3 (peg-in-hole, by phase), in cm:
+# "name | mean std | mean std | ..." per row.
+_TABLE_2 = """
+GRU-GRU       | 7.03 5.45 | 9.34 6.59 | 2.67 1.66 | 14.20 9.94 | 4.65 2.91 | 1.39 0.39
+Res           | 8.33 5.64 | 9.62 6.69 | 4.44 1.35 | 13.90 7.74 | 5.30 0.75 | 4.94 1.41
+Int           | 7.73 5.20 | 9.66 6.37 | 3.44 1.19 | 12.57 6.91 | 4.23 2.40 | 2.61 0.71
+ResInt        | 3.80 1.89 | 3.28 1.36 | 3.87 1.55 | 13.46 8.09 | 5.72 2.34 | 3.45 0.69
+GRU-GRU Multi | 7.03 5.45 | 9.35 6.59 | 2.68 1.65 | 14.20 9.94 | 4.65 2.92 | 1.40 0.38
+Res Multi     | 3.76 1.63 | 3.59 1.49 | 3.09 1.87 | 13.53 9.62 | 4.08 2.22 | 1.54 0.61
+Int Multi     | 10.99 9.20 | 10.01 8.05 | 3.35 2.34 | 18.04 10.42 | 6.94 4.24 | 20.68 10.78
+HDR-IL        | 2.86 1.51 | 3.29 1.34 | 2.98 1.87 | 12.78 8.71 | 3.73 2.85 | 4.03 0.85
+"""
+_TABLE_3 = """
+GRU-GRU | 1.89 1.08 | 2.51 1.22 | 1.79 0.67
+ResInt  | 1.93 0.85 | 1.49 0.86 | 1.18 0.42
+HDR-IL  | 1.45 1.24 | 1.79 1.30 | 1.29 0.66
+"""
+
+
+def _parse_paper(text: str) -> dict[str, list[tuple[float, float]]]:
+    rows: dict[str, list[tuple[float, float]]] = {}
+    for line in text.strip().splitlines():
+        name, *cells = (part.strip() for part in line.split("|"))
+        pairs = [tuple(float(v) for v in cell.split()) for cell in cells]
+        rows[name] = [(m, s) for m, s in pairs]
+    return rows
+
+
+PAPER_TABLE_LIFT = _parse_paper(_TABLE_2)
+PAPER_TABLE_LIFT_COLUMNS = ("grasp", "move", "lift", "extend", "place", "retract")
+PAPER_PEG = _parse_paper(_TABLE_3)
+PAPER_PEG_COLUMNS = ("phase 1", "phase 2", "phase 3")
+
+
+@dataclass(frozen=True)
+class Cell:
+    mean: float
+    std: float
+    best: bool = False
+
+    def text(self, digits: int = 2) -> str:
+        return f"{self.mean:.{digits}f} ± {self.std:.{digits}f}"
+
+
+@dataclass(frozen=True)
+class Row:
+    name: str
+    run: EvalRun
+    cells: tuple[Cell | None, ...]
+
+
+@dataclass(frozen=True)
+class ComparisonTable:
+    """Error (cm) per primitive or phase for the runs of one task."""
+
+    task: str
+    group_by: str
+    columns: tuple[str, ...]  # the primitives (or phases), then "all"
+    rows: tuple[Row, ...]
+
+    def to_markdown(self, digits: int = 2) -> str:
+        """A Markdown table, best per column in bold (what the README and notebooks print)."""
+        head = f"| {self.group_by} | " + " | ".join(self.columns) + " |"
+        lines = [head, "|" + "---|" * (len(self.columns) + 1)]
+        for row in self.rows:
+            cells = []
+            for cell in row.cells:
+                if cell is None:
+                    cells.append("—")
+                else:
+                    text = cell.text(digits)
+                    cells.append(f"**{text}**" if cell.best else text)
+            lines.append(f"| {row.name} | " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+    def to_records(self) -> list[dict[str, object]]:
+        """One flat dict per (row, column): for JSON summaries and wandb tables."""
+        out: list[dict[str, object]] = []
+        for row in self.rows:
+            for col, cell in zip(self.columns, row.cells):
+                if cell is not None:
+                    out.append(
+                        {
+                            "task": self.task,
+                            "run": row.name,
+                            "variant": row.run.variant,
+                            self.group_by: col,
+                            "mean_cm": cell.mean,
+                            "std_cm": cell.std,
+                            "best": cell.best,
+                        }
+                    )
+        return out
+
+
+def _columns(runs: Sequence[EvalRun]) -> list[str]:
+    columns: list[str] = []
+    for run in runs:
+        if run.errors is not None:
+            for name in run.errors.names:
+                if name not in columns:
+                    columns.append(name)
+    return [*columns, "all"]
+
+
+def _finite(value: tuple[float, float] | None) -> tuple[float, float] | None:
+    """A cell, or None where the error was not measured (the evaluation writes NaN there)."""
+    if value is None or not math.isfinite(value[0]):
+        return None
+    return value
+
+
+def comparison_tables(runs: Sequence[EvalRun]) -> list[ComparisonTable]:
+    """One table per task (rows in the order given), best mean per column marked."""
+    names = dict(zip((id(r) for r in runs), display_names(runs)))
+    tables = []
+    for task, members in group_by_task(runs).items():
+        columns = _columns(members)
+        values: list[list[tuple[float, float] | None]] = []
+        for run in members:
+            errs = run.errors.as_dict() if run.errors is not None else {}
+            values.append([_finite(errs.get(c)) for c in columns])
+        best: list[float | None] = []
+        for j in range(len(columns)):
+            candidates = [
+                v[j][0]
+                for run, v in zip(members, values)
+                if v[j] is not None and not run.is_reference
+            ]
+            best.append(min(candidates) if candidates else None)
+        rows = []
+        for run, vals in zip(members, values):
+            cells = tuple(
+                None
+                if v is None
+                else Cell(v[0], v[1], best=(not run.is_reference and v[0] == best[j]))
+                for j, v in enumerate(vals)
+            )
+            rows.append(Row(names[id(run)], run, cells))
+        group_by = next((r.errors.group_by for r in members if r.errors is not None), "primitive")
+        tables.append(ComparisonTable(task, group_by, tuple(columns), tuple(rows)))
+    return tables
+
+
+@dataclass(frozen=True)
+class SuccessRow:
+    name: str
+    run: EvalRun
+    open_loop: SuccessRate | None
+    replanned: SuccessRate | None
+    planner_accuracy: float | None
+
+
+def success_rows(runs: Sequence[EvalRun]) -> list[SuccessRow]:
+    """Closed-loop success (open loop and with replanning) and planner accuracy per run."""
+    names = display_names(runs)
+    return [
+        SuccessRow(n, r, r.open_loop, r.replanned, r.planner_accuracy) for n, r in zip(names, runs)
+    ]
+
+
+def format_rate(rate: SuccessRate | None) -> str:
+    """``"50.0 % (5/10) [23.7, 76.3]"``; an em dash when not measured."""
+    if rate is None:
+        return "—"
+    low, high = rate.ci95
+    return (
+        f"{100 * rate.rate:.1f} % ({rate.successes}/{rate.trials}) "
+        f"[{100 * low:.1f}, {100 * high:.1f}]"
+    )
+
+
+def paper_reference(task: str) -> tuple[tuple[str, ...], dict[str, list[tuple[float, float]]]]:
+    """The paper's numbers for ``task`` (columns, rows), or empty when it published none."""
+    if task == "table_lift":
+        return PAPER_TABLE_LIFT_COLUMNS, PAPER_TABLE_LIFT
+    if task == "peg_in_hole":
+        return PAPER_PEG_COLUMNS, PAPER_PEG
+    return (), {}

@@ -1,0 +1,122 @@
+"""The HTML dashboard: tables with the best values marked, embedded media, the CLI."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from hdril.cli import main
+from hdril.errors import HdrilError
+from hdril.report.dashboard import ReportOptions, write_report
+from hdril.report.runs import load_runs
+from hdril.report.tables import comparison_tables
+from tests.report.conftest import BuiltReport
+from tests.report.fabricate import fabricate_eval_dir
+
+
+def test_comparison_table_marks_the_best_and_skips_the_expert(study: Path) -> None:
+    (table,) = comparison_tables(load_runs([study]))
+    assert table.columns[-1] == "all" and table.columns[0] == "grasp"
+    expert, gru, hdr = table.rows
+    for j in range(len(table.columns)):
+        cells = [gru.cells[j], hdr.cells[j]]
+        best = min(cells, key=lambda c: c.mean)
+        assert best.best and sum(c.best for c in cells) == 1
+        assert not expert.cells[j].best  # 0.00 cm, but the expert is a reference row
+    md = table.to_markdown()
+    assert md.count("**") == 2 * len(table.columns)
+    assert {r["run"] for r in table.to_records()} == {"Expert", "GRU-GRU", "HDR-IL"}
+
+
+def test_columns_are_the_union_over_runs(tmp_path: Path) -> None:
+    fabricate_eval_dir(tmp_path, "a", label="A", variant="int", primitives=("p", "q"), ticks=(4, 4))
+    fabricate_eval_dir(tmp_path, "b", label="B", variant="res", primitives=("p", "r"), ticks=(4, 4))
+    (table,) = comparison_tables(load_runs([tmp_path]))
+    assert table.columns == ("p", "q", "r", "all")
+    assert table.rows[0].cells[2] is None and table.rows[1].cells[1] is None
+
+
+def test_dashboard_is_self_contained(model_report: BuiltReport) -> None:
+    out, report = model_report.out, model_report.report
+    assert model_report.written == {out / "index.html", out / "summary.json"}  # only in --out
+    page = report.path.read_text()
+    assert page.startswith("<!DOCTYPE html>")
+    assert "<script" not in page and "http://" not in page and "https://" not in page
+    sources = re.findall(r'src="([^"]*)"', page)
+    assert sources and all(s.startswith("data:image/") for s in sources)
+    assert page.count('class="rollout"') == 3  # max_gifs=1 of the 2 of each run
+    assert page.count("data:image/gif;base64,") == 3
+    for anchor in ('id="errors-table-lift"', 'id="success-table"', 'id="provenance-table"'):
+        assert anchor in page
+    errors = page[page.index('id="errors-table-lift"') :].split("</table>")[0]
+    assert errors.count('class="best"') == 7  # six primitives and "all", all HDR-IL's
+    assert "appendix Table 2" in page  # the paper's reference numbers
+    for name in ("errors_table_lift", "success", "curves_table_lift", "trajectory_hdr-il"):
+        assert name in report.figures.items
+    assert "confusion_hdr-il" in report.figures.items  # only HDR-IL has a planner
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary["runs"]) == 3 and summary["runs"][2]["open_loop"]["successes"] == 2
+
+
+def test_attention_of_the_real_model(model_report: BuiltReport) -> None:
+    page = model_report.report.path.read_text()
+    attention = page[page.index('id="attention"') : page.index('id="rollouts"')]
+    assert "HDR-IL" in attention and 'class="figure attention"' in attention
+    assert "4.76 %" in attention
+    summary = json.loads((model_report.out / "summary.json").read_text())
+    assert summary["attention"]["HDR-IL"]["primitive"] == "lift"
+    assert summary["attention"]["HDR-IL"]["step"] == 2
+    assert list(summary["attention"]) == ["HDR-IL"]  # the others have no checkpoint
+
+
+def test_missing_files_become_notes(tmp_path: Path) -> None:
+    d = fabricate_eval_dir(
+        tmp_path / "s", "x", label="X", variant="int", checkpoint="gone.ckpt", projections=False
+    )
+    (d / "rollouts" / "1.gif").unlink()
+    report = write_report(load_runs([d]), tmp_path / "out")
+    notes = " ".join(report.notes)
+    assert "gone.ckpt not found" in notes and "no projections.npz" in notes
+    assert "1.gif not found" in notes
+    assert 'id="notes"' in report.path.read_text()
+
+
+def test_bad_options(study: Path, tmp_path: Path) -> None:
+    runs = load_runs([study])
+    (tmp_path / "file").write_text("")
+    with pytest.raises(HdrilError, match="not a directory"):
+        write_report(runs, tmp_path / "file")
+    with pytest.raises(HdrilError, match="no test demo 9"):
+        write_report(runs, tmp_path / "o", ReportOptions(trajectory_demo=9))
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    d = fabricate_eval_dir(tmp_path / "s", "gru", label="GRU-GRU", variant="gru_gru")
+    out = tmp_path / "dash"
+    assert main(["report", str(d), "--out", str(out), "--title", "Mine", "--no-attention"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.strip().endswith(str(out / "index.html"))
+    assert "<title>Mine</title>" in (out / "index.html").read_text()
+    assert main(["report", str(tmp_path / "nope"), "--out", str(out)]) == 2
+    assert "hdril: error:" in capsys.readouterr().err
+    data = json.loads((d / "evaluation.json").read_text())
+    (d / "evaluation.json").write_text(json.dumps(data | {"schema": 7}))
+    assert main(["report", str(d), "--out", str(out)]) == 2
+    assert "schema 7 is not supported" in capsys.readouterr().err
+
+
+def test_cli_attention_errors(
+    model_report: BuiltReport, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Bad attention requests fail before anything is drawn or written."""
+    out = model_report.out.parent / "never"
+    args = ["report", str(model_report.study), "--out", str(out)]
+    assert main([*args, "--attention-primitive", "fly"]) == 2
+    assert "'fly' is not a primitive" in capsys.readouterr().err
+    assert main([*args, "--attention-step", "99"]) == 2
+    assert "step 99 is outside" in capsys.readouterr().err
+    assert not out.exists()

@@ -1,0 +1,213 @@
+"""Loading evaluation directories: the contract's fields, resolved paths, and bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hdril.errors import HdrilError
+from hdril.report.runs import (
+    display_names,
+    find_eval_dirs,
+    load_curves,
+    load_projections,
+    load_run,
+    load_runs,
+    wilson_interval,
+)
+from hdril.report.tables import comparison_tables, format_rate
+from tests.report.fabricate import fabricate_eval_dir, write_train_run
+
+
+def test_load_a_study_folder(study: Path) -> None:
+    runs = load_runs([study])
+    assert [r.label for r in runs] == ["Expert", "GRU-GRU", "HDR-IL"]  # sorted folder names
+    expert, _gru, hdr = runs
+    assert {r.study for r in runs} == {"study"}
+    assert hdr.uses_planner and hdr.planner_confusion is not None
+    assert hdr.planner_confusion.matrix.shape == (7, 7)
+    assert hdr.errors is not None and hdr.errors.names[0] == "grasp"
+    assert hdr.open_loop is not None and hdr.open_loop.trials == 3
+    assert hdr.projections is not None and hdr.projections.demo.shape == (3, 70, 21)
+    assert [b[2] for b in hdr.projections.boundaries()][:2] == ["grasp", "move"]
+    gifs = [r.gif for r in hdr.rollouts if r.gif is not None]
+    assert len(gifs) == 2 and all(g.is_file() and g.parent == hdr.path / "rollouts" for g in gifs)
+    assert hdr.curves is not None and len(hdr.curves.get("train/loss").value) == 8
+    assert len(hdr.curves.get("val/err_cm/all").value) == 4  # NaN rows dropped per column
+    assert hdr.train_seed == 2 and hdr.seed_tag == "seed2"
+    assert expert.curves is None and expert.is_reference and expert.seed_tag == "seed0"
+
+
+def test_one_dir_and_duplicates(study: Path) -> None:
+    found = find_eval_dirs([study / "hdr_il", study, study / "hdr_il"])
+    assert [d.name for d, _ in found] == ["hdr_il", "expert", "gru_gru"]
+    assert load_run(study / "gru_gru", study="mine").study == "mine"
+
+
+def test_eval_folder_takes_the_parents_name(tmp_path: Path) -> None:
+    fabricate_eval_dir(tmp_path / "demo" / "eval", "gru_gru", label="GRU-GRU", variant="gru_gru")
+    (run,) = load_runs([tmp_path / "demo" / "eval"])
+    assert run.study == "demo"
+    (run,) = load_runs([tmp_path / "demo"])  # the reproduce layout: <out>/eval/<name>
+    assert run.study == "demo"
+
+
+def test_comparison_json_lists_the_evaluations(tmp_path: Path) -> None:
+    out = tmp_path / "reproduce"
+    for name in ("b", "a"):
+        fabricate_eval_dir(out / "eval", name, label=name.upper(), variant="gru_gru")
+    listed = [str(out / "eval" / "b"), "elsewhere/eval/a"]  # the second moved with the folder
+    summary = {"task": "table_lift", "scale": "small", "evaluations": listed}
+    (out / "comparison.json").write_text(json.dumps(summary))
+    runs = load_runs([out])
+    assert [r.label for r in runs] == ["B", "A"]
+    assert runs[0].study == "table_lift-small"  # named as reproduce names its default folder
+    assert load_runs([out / "eval" / "a"])[0].study == "table_lift-small"
+
+
+def test_paths_outside_are_taken_as_given(tmp_path: Path) -> None:
+    train = write_train_run(tmp_path / "train", ["grasp"], seed=7)
+    d = fabricate_eval_dir(
+        tmp_path / "s", "x", label="X", variant="int", train_run=str(train), checkpoint="no.ckpt"
+    )
+    run = load_run(d)
+    assert run.train_run == train and run.train_seed == 7
+    assert run.checkpoint == d / "no.ckpt"  # relative, not found anywhere: inside the dir
+
+
+def test_resumed_metrics_parts_are_read_first(tmp_path: Path) -> None:
+    run = write_train_run(tmp_path / "r", ["grasp"], epochs=2)
+    (run / "metrics.part1.csv").write_text("epoch,step,train/loss\n0,1,9.0\n")
+    curves = load_curves(run)
+    assert curves.get("train/loss").value[0] == 9.0
+    with pytest.raises(HdrilError, match=r"no metrics\.csv"):
+        load_curves(tmp_path)
+
+
+def test_wilson_interval() -> None:
+    low, high = wilson_interval(0, 10)
+    assert low == 0.0 and 0.2 < high < 0.35
+    low, high = wilson_interval(10, 10)
+    assert high == 1.0 and 0.65 < low < 0.8
+    low, high = wilson_interval(5, 10)
+    assert low == pytest.approx(1 - high)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_missing_ci_and_nan_errors(tmp_path: Path) -> None:
+    d = fabricate_eval_dir(tmp_path, "x", label="X", variant="gru_gru", projections=False)
+    data = json.loads((d / "evaluation.json").read_text())
+    del data["success"]["open_loop"]["ci95"]
+    data["errors"]["mean_cm"][1] = math.nan
+    (d / "evaluation.json").write_text(json.dumps(data))  # json writes NaN, as evaluate does
+    run = load_run(d)
+    assert run.open_loop is not None and run.open_loop.ci95 == wilson_interval(2, 3)
+    assert run.projections is None
+    (table,) = comparison_tables([run])
+    assert table.rows[0].cells[1] is None and table.rows[0].cells[0] is not None
+    assert format_rate(run.open_loop).startswith("66.7 % (2/3)")
+
+
+def test_display_names_disambiguate(tmp_path: Path) -> None:
+    runs = []
+    for k, name in enumerate(("a", "b", "c")):
+        train = write_train_run(tmp_path / f"t{k}", ["grasp"], seed=k)
+        d = fabricate_eval_dir(
+            tmp_path / "s", name, label="Int", variant="int", train_run=str(train)
+        )
+        runs.append(load_run(d))
+    runs.append(load_run(fabricate_eval_dir(tmp_path / "s", "d", label="GRU", variant="gru_gru")))
+    assert display_names(runs) == ["Int (seed0)", "Int (seed1)", "Int (seed2)", "GRU"]
+
+
+# -- bad input ----------------------------------------------------------------------------------
+def _edit(d: Path, **changes: object) -> None:
+    data = json.loads((d / "evaluation.json").read_text())
+    data.update(changes)
+    (d / "evaluation.json").write_text(json.dumps(data))
+
+
+def test_bad_directories(tmp_path: Path) -> None:
+    with pytest.raises(HdrilError, match="no such run or folder"):
+        load_runs([tmp_path / "absent"])
+    with pytest.raises(HdrilError, match=r"no evaluation\.json in it or in its subfolders"):
+        load_runs([tmp_path])
+    (tmp_path / "f.txt").write_text("x")
+    with pytest.raises(HdrilError, match="not a directory"):
+        load_runs([tmp_path / "f.txt"])
+    with pytest.raises(HdrilError, match=r"no evaluation\.json"):
+        load_run(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"schema": 2}, "schema 2 is not supported"),
+        ({"schema": None}, "schema None is not supported"),
+        ({"task": None, "variant": None}, None),
+        ({"errors": {"names": ["a"], "mean_cm": [1, 2], "std_cm": [1]}}, "differ in length"),
+        (
+            {"errors": {"names": ["a"], "mean_cm": [1], "std_cm": [1]}},
+            "missing field 'all_mean_cm'",
+        ),
+        ({"success": {"open_loop": {"successes": 5, "trials": 3}}}, "5 successes of 3 trials"),
+        ({"rollouts": [{"success": True}]}, r"rollouts\[0\]: missing field 'index'"),
+        ({"planner_confusion": {"labels": ["a"], "matrix": [[1, 2]]}}, "expected 1 x same"),
+        ({"num_starts": "many"}, "'num_starts' must be a number"),
+        ({"checkpoint": 3}, "'checkpoint' must be a path string"),
+    ],
+)
+def test_bad_evaluation_json(tmp_path: Path, change: dict, message: str | None) -> None:
+    d = fabricate_eval_dir(tmp_path, "x", label="X", variant="gru_gru", projections=False)
+    data = json.loads((d / "evaluation.json").read_text())
+    if message is None:  # required fields removed
+        for key in change:
+            del data[key]
+        (d / "evaluation.json").write_text(json.dumps(data))
+        message = "missing field 'task'"
+    else:
+        _edit(d, **change)
+    with pytest.raises(HdrilError, match=message) as info:
+        load_run(d)
+    assert "evaluation.json" in str(info.value)
+
+
+def test_not_json(tmp_path: Path) -> None:
+    d = fabricate_eval_dir(tmp_path, "x", label="X", variant="gru_gru", projections=False)
+    (d / "evaluation.json").write_text("{not json")
+    with pytest.raises(HdrilError, match="not valid JSON"):
+        load_run(d)
+    (d / "evaluation.json").write_text("[1, 2]")
+    with pytest.raises(HdrilError, match="expected a JSON object"):
+        load_run(d)
+
+
+def test_bad_projections(tmp_path: Path) -> None:
+    d = fabricate_eval_dir(tmp_path, "x", label="X", variant="gru_gru")
+    good = load_projections(d / "projections.npz")
+    (d / "projections.npz").write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(HdrilError, match=r"projections\.npz: not a readable \.npz"):
+        load_run(d)
+    arrays = {
+        "index": good.index,
+        "demo": good.demo,
+        "mean": good.mean[:, :5],
+        "std": good.std,
+        "primitive": good.primitive,
+        "true_primitive": good.true_primitive,
+        "feature_names": np.asarray(good.feature_names),
+        "primitive_names": np.asarray(good.primitive_names),
+    }
+    np.savez(d / "projections.npz", **arrays)
+    with pytest.raises(HdrilError, match=r"'mean' has shape \(3, 5, 21\), expected \(3, 70, 21\)"):
+        load_run(d)
+    del arrays["std"]
+    np.savez(d / "projections.npz", **arrays)
+    with pytest.raises(HdrilError, match="missing array"):
+        load_run(d)
+    with pytest.raises(HdrilError, match="no such projections file"):
+        load_projections(tmp_path / "none.npz")
