@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole pipeline that exists so far, at a small scale: simulate seeded demonstrations of
 # both tasks into train/test datasets, summarise and validate them, draw one demo of each, then
-# train two dynamics-model variants briefly and report their per-primitive errors (cm).
+# train the planner, HDR-IL's ResInt Multi and GRU-GRU briefly, execute their projections in the
+# simulator from the held-out starts and print the comparison table (errors in cm, success).
 set -euo pipefail
 HDRIL=${HDRIL:-.venv/bin/hdril}
 DEMO_DIR=${DEMO_DIR:-runs/demo}
@@ -10,7 +11,7 @@ DATA="$DEMO_DIR/data/table_lift"
 PEG="$DEMO_DIR/data/peg_in_hole"
 
 echo "== 1. generate demonstrations (re-running resumes; finished files are kept)"
-"$HDRIL" generate --task table_lift --split train --demos 40 --workers "$WORKERS" --seed 0 \
+"$HDRIL" generate --task table_lift --split train --demos 48 --workers "$WORKERS" --seed 0 \
     --out "$DATA/train.h5"
 "$HDRIL" generate --task table_lift --split test --demos 10 --workers "$WORKERS" --seed 0 \
     --out "$DATA/test.h5"
@@ -31,14 +32,11 @@ echo "== 3. see one demonstration"
 "$HDRIL" render --dataset "$PEG/train.h5" --demo 0 --out "$DEMO_DIR/peg_in_hole_demo0.gif"
 "$HDRIL" plot --dataset "$PEG/train.h5" --demo 0 --out "$DEMO_DIR/peg_in_hole_demo0.png"
 
-echo "== 4. train dynamics models (quick profile) and test them on the held-out starts"
-rm -rf "$DEMO_DIR/runs"
-for variant in gru_gru resint_multi; do
-    args=(-c "conf/table_lift/$variant.yaml" -c conf/trainer/quick.yaml
-          --data.train_path "$DATA/train.h5" --data.test_path "$DATA/test.h5"
-          --run_root "$DEMO_DIR/runs")
-    "$HDRIL" fit "${args[@]}"
-    "$HDRIL" test "${args[@]}" --ckpt_path best
-done
+echo "== 4. train the planner, ResInt Multi (HDR-IL) and GRU-GRU; evaluate in closed loop"
+"$HDRIL" reproduce --task table_lift --scale small --variants gru_gru resint_multi \
+    --data-dir "$DEMO_DIR/data" --out "$DEMO_DIR/reproduce" --workers "$WORKERS"
+"$HDRIL" test -c conf/table_lift/resint_multi.yaml -c conf/scale/small.yaml \
+    --data.train_path "$DATA/train.h5" --data.test_path "$DATA/test.h5" \
+    --run_root "$DEMO_DIR/reproduce/runs" --ckpt_path best
 
-echo "== done: outputs in $DEMO_DIR"
+echo "== done: outputs in $DEMO_DIR; comparison in $DEMO_DIR/reproduce/comparison.md"

@@ -221,6 +221,103 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- evaluation -------------------------------------------------------------------------------
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from hdril.eval.evaluate import EvaluationRequest, evaluate, markdown_report
+
+    if args.expert == bool(args.ckpt):
+        raise HdrilError("give either --ckpt (a trained model) or --expert")
+    ckpt = Path(args.ckpt) if args.ckpt else None
+    if args.out:
+        out = Path(args.out)
+    elif ckpt is not None:
+        run = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
+        name, n = "evaluation", 1
+        while (run / name).exists():
+            n += 1
+            name = f"evaluation-{n}"
+        out = run / name
+    else:
+        raise HdrilError("--expert needs --out (there is no run directory to write into)")
+    request = EvaluationRequest(
+        test_path=Path(args.test),
+        out=out,
+        checkpoint=ckpt,
+        planner=Path(args.planner) if args.planner else None,
+        label=args.label,
+        samples=args.samples,
+        seed=args.seed,
+        workers=args.workers,
+        replan=not args.no_replan,
+        gifs=args.gifs,
+        max_starts=args.max_starts,
+        task=args.task,
+    )
+    result = evaluate(request, overwrite=args.overwrite)
+    print(markdown_report([result]))
+    print(f"{out}: evaluation.json, evaluation.md, projections.npz")
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from hdril.eval.reproduce import ReproduceRequest, Reproduction
+
+    out = Path(args.out) if args.out else Path("runs/reproduce") / f"{args.task}-{args.scale}"
+    budgets = {}
+    for item in args.budget:
+        name, sep, value = item.partition("=")
+        if not sep or value.count(":") != 3:
+            raise HdrilError(f"--budget {item!r}: expected NAME=DD:HH:MM:SS")
+        budgets[name] = value
+    request = ReproduceRequest(
+        task=args.task,
+        scale=args.scale,
+        out=out,
+        data_dir=Path(args.data_dir) if args.data_dir else None,
+        seed=args.seed,
+        workers=args.workers,
+        jobs=args.jobs,
+        variants=tuple(args.variants) if args.variants else None,
+        samples=args.samples,
+        gifs=args.gifs,
+        extra_fit_args=tuple(args.fit_arg),
+        budgets=budgets,
+    )
+    Reproduction(request).run()
+    return 0
+
+
+# -- report -----------------------------------------------------------------------------------
+def cmd_report(args: argparse.Namespace) -> int:
+    from hdril.report.dashboard import ReportOptions, write_report
+    from hdril.report.runs import load_runs
+
+    runs = load_runs(args.runs, study=args.study)
+    options = ReportOptions(
+        max_gifs=args.max_gifs,
+        trajectory_demo=args.demo,
+        attention=not args.no_attention,
+        attention_primitive=args.attention_primitive,
+        attention_step=args.attention_step,
+        attention_layer=args.attention_layer,
+        attention_threshold=args.attention_threshold,
+    )
+    if args.title:
+        options.title = args.title
+    report = write_report(runs, Path(args.out), options)
+    if args.wandb:
+        from hdril.report.wandb_log import log_to_wandb
+
+        folders = log_to_wandb(runs, Path(args.out), report, max_videos=args.max_gifs)
+        if folders:
+            where = folders[0].parent
+            print(f"wandb: {len(folders)} runs under {where} (upload: wandb sync {where}/*run-*)")
+        else:
+            print("wandb: disabled by WANDB_MODE, nothing logged")
+    print(f"dashboard of {len(runs)} runs: {report.path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from hdril import __version__
     from hdril.sim.seeding import SPLITS
@@ -282,6 +379,67 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demo", type=int, default=0)
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_plot)
+
+    from hdril.sweep.command import add_sweep_parser
+
+    add_sweep_parser(sub)
+
+    rpt = sub.add_parser("report", help="HTML dashboard (and wandb runs) comparing evaluations")
+    rpt.add_argument("runs", nargs="+", help="evaluation dirs, or folders whose subfolders are")
+    rpt.add_argument("--out", required=True, help="folder for index.html (nothing goes outside)")
+    rpt.add_argument("--wandb", action="store_true", help="also log to wandb (offline default)")
+    rpt.add_argument("--study", help="study name for grouping (default: the runs' folder name)")
+    rpt.add_argument("--title", help="page title")
+    rpt.add_argument("--attention-primitive", help="primitive of the attention picture (first)")
+    rpt.add_argument("--attention-step", type=int, default=1, help="step in its window (1)")
+    rpt.add_argument("--attention-layer", type=int, default=-1, help="GAT layer (-1: last)")
+    rpt.add_argument("--attention-threshold", type=float, default=0.08, help="edges drawn above")
+    rpt.add_argument("--no-attention", action="store_true", help="skip loading checkpoints")
+    rpt.add_argument("--max-gifs", type=int, default=6, help="rollout GIFs embedded per run")
+    rpt.add_argument("--demo", type=int, default=0, help="test demo of the trajectory plots")
+    rpt.set_defaults(func=cmd_report)
+
+    e = sub.add_parser(
+        "evaluate", help="trajectory errors and closed-loop success of a model on a test file"
+    )
+    e.add_argument("--task", choices=sorted(TASKS), help="checked against the test file's task")
+    e.add_argument("--ckpt", help="dynamics-model checkpoint (single or Multi)")
+    e.add_argument("--planner", help="planner checkpoint: with a Multi model, that is HDR-IL")
+    e.add_argument("--expert", action="store_true", help="execute the demonstrations themselves")
+    e.add_argument("--test", required=True, help="held-out dataset file (.h5)")
+    e.add_argument("--out", help="evaluation directory (default: <run>/evaluation[-N])")
+    e.add_argument("--label", help="row name in tables (default from the variant)")
+    e.add_argument("--samples", type=int, default=8, help="latent samples averaged (default 8)")
+    e.add_argument("--seed", type=int, default=0, help="seed of the latent samples")
+    e.add_argument("--workers", type=int, default=1, help="simulator processes (default 1)")
+    e.add_argument("--no-replan", action="store_true", help="skip the re-planned rollouts")
+    e.add_argument("--gifs", type=int, default=0, help="render the first N rollouts as GIFs")
+    e.add_argument("--max-starts", type=int, help="evaluate only the first N test starts")
+    e.add_argument("--overwrite", action="store_true", help="replace an existing evaluation")
+    e.set_defaults(func=cmd_evaluate)
+
+    rp = sub.add_parser(
+        "reproduce", help="generate, train every Table 2 variant and HDR-IL, evaluate, compare"
+    )
+    rp.add_argument("--task", required=True, choices=sorted(TASKS))
+    rp.add_argument("--scale", required=True, choices=("small", "paper"))
+    rp.add_argument("--out", help="output folder (default runs/reproduce/<task>-<scale>)")
+    rp.add_argument("--data-dir", help="where the train/test files live (default <out>/data)")
+    rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--workers", type=int, default=2, help="simulator processes")
+    rp.add_argument("--jobs", type=int, default=2, help="trainings run at once")
+    rp.add_argument("--variants", nargs="+", help="Table 2 variants (default: all configured)")
+    rp.add_argument("--samples", type=int, default=8)
+    rp.add_argument("--gifs", type=int, default=1, help="rollout GIFs per variant")
+    rp.add_argument("--fit-arg", action="append", default=[], help="extra hdril fit argument")
+    rp.add_argument(
+        "--budget",
+        action="append",
+        default=[],
+        metavar="NAME=DD:HH:MM:SS",
+        help="training time of one model (planner, a variant), overriding the scale's",
+    )
+    rp.set_defaults(func=cmd_reproduce)
     return parser
 
 
@@ -298,6 +456,10 @@ def _run_lightning(argv: list[str]) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["sweep"]:
+        from hdril.sweep.command import default_action
+
+        argv = default_action(argv)  # hdril sweep SPACE.yaml == hdril sweep run SPACE.yaml
     if argv and argv[0] in LIGHTNING_COMMANDS:
         try:
             return _run_lightning(argv)

@@ -85,6 +85,31 @@ def test_param_groups_have_their_learning_rates(table_lift_train: Path) -> None:
     assert n == len(list(model.parameters()))
 
 
+def test_plateau_schedule_halves_both_learning_rates(table_lift_train: Path) -> None:
+    dm = _data(table_lift_train, V.ResIntMulti)
+    model = V.ResIntMulti(
+        data=dm.spec_dict, lr_schedule="plateau", lr_patience=1, lr_factor=0.5, **TINY
+    )
+    config = model.configure_optimizers()
+    assert config["lr_scheduler"]["monitor"] == "val/err_cm/all"
+    optimizer, scheduler = config["optimizer"], config["lr_scheduler"]["scheduler"]
+    before = [g["lr"] for g in optimizer.param_groups]
+    for value in (5.0, 6.0, 6.0):  # one improvement, then two epochs without
+        scheduler.step(value)
+    assert [g["lr"] for g in optimizer.param_groups] == [lr * 0.5 for lr in before]
+
+
+@pytest.mark.parametrize("as_std", [False, True])
+def test_latent_starts_with_the_requested_spread(table_lift_train: Path, as_std: bool) -> None:
+    dm = _data(table_lift_train, V.ResInt)
+    torch.manual_seed(0)
+    model = V.ResInt(data=dm.spec_dict, latent_init_std=0.1, log_variance_as_std=as_std, **TINY)
+    net = model.nets[0]
+    enc = net.encoder(torch.randn(5, 1, 21), None, 0)
+    std = net.latent(enc.stats, sample=False).std
+    assert std.mean().item() == pytest.approx(0.1, rel=0.25)
+
+
 def _overfit(path: Path, cls: type[DynamicsModel], steps: int, lr: float) -> tuple[float, float]:
     L.seed_everything(0)
     windows = "primitive" if cls.per_primitive else "demo"
@@ -184,6 +209,10 @@ def test_ode_adaptive_solver_and_reload(table_lift_train: Path, tmp_path: Path) 
         ({"kl_weight": -1.0}, "kl_weight must be >= 0"),
         ({"encoder_lr": 0.0}, "encoder_lr must be positive"),
         ({"fc_activation": "sigmoidish"}, "fc_activation must be one of"),
+        ({"lr_schedule": "linear"}, "lr_schedule must be constant, plateau or cosine"),
+        ({"lr_factor": 1.5}, "lr_factor must be in"),
+        ({"latent_init_std": 0.0}, "latent_init_std must be positive"),
+        ({"output": "relative"}, "output must be 'absolute' or 'delta'"),
     ],
 )
 def test_bad_values_are_clear_errors(table_lift_train: Path, kwargs: dict, message: str) -> None:

@@ -36,11 +36,13 @@ class Rate:
 def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float, float]:
     """Wilson score interval: well-behaved at 0 % and 100 %, unlike the normal approximation."""
     if trials <= 0:
-        return float("nan"), float("nan")
+        return 0.0, 1.0  # no trials: nothing is known
     if not 0 <= successes <= trials:
         raise ValueError(f"successes {successes} outside [0, {trials}]")
     p = successes / trials
     denominator = 1.0 + z * z / trials
     centre = (p + z * z / (2 * trials)) / denominator
     half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denominator
-    return max(0.0, centre - half), min(1.0, centre + half)
+    low = 0.0 if successes == 0 else max(0.0, centre - half)  # exact at the ends, no rounding
+    high = 1.0 if successes == trials else min(1.0, centre + half)
+    return low, high

@@ -23,9 +23,10 @@ Deliberate choices about the original models' flaws (design §5), each a named o
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import lightning as L
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -39,9 +40,10 @@ from hdril.models.graph import FeatureGraphAttention
 from hdril.models.latent import GaussianLatent
 from hdril.models.loading import CheckpointClassMixin
 from hdril.models.metrics import GroupedError, tick_error_cm
-from hdril.models.net import DynamicsNet, EncoderReads, NetOutput
+from hdril.models.net import DynamicsNet, EncoderReads, NetOutput, Output
 
 _ACTIVATIONS = ("relu", "tanh", "gelu", "elu", "leaky_relu", "none")
+LrSchedule = Literal["constant", "plateau", "cosine"]
 
 
 def _require(ok: bool, message: str) -> None:
@@ -81,6 +83,18 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         gat_skip: also feed the raw state to the GRU next to the attention output.
         gat_on_state: also attend over the encoder's recurrent state after every step (Int
             variants only; see ``hdril.models.encoder``); slower, a per-step loop.
+        output: ``absolute`` states (paper) or ``delta``: offsets from the last observed state.
+        latent_init_std: start the latent's spread near this value (the spread half of the
+            encoder's last layer starts with this bias and small weights). None: PyTorch's
+            default initialisation, a spread near 1, so the decoder first sees mostly noise and
+            learns the average trajectory before it learns to use the start state.
+        lr_schedule: ``constant`` (paper); ``plateau`` multiplies both learning rates by
+            ``lr_factor`` when ``val/err_cm/all`` has not improved for ``lr_patience`` epochs
+            (works with a time budget); ``cosine`` decays them to ``lr_min`` over
+            ``trainer.max_epochs``.
+        lr_factor: plateau decay factor.
+        lr_patience: plateau patience, in validation epochs.
+        lr_min: floor of the decayed learning rates.
     """
 
     variant: ClassVar[str] = "dynamics"
@@ -112,9 +126,29 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         gat_node_embedding: int = 0,
         gat_skip: bool = False,
         gat_on_state: bool = False,
+        output: Output = "absolute",
+        latent_init_std: float | None = None,
+        lr_schedule: LrSchedule = "constant",
+        lr_factor: float = 0.5,
+        lr_patience: int = 2,
+        lr_min: float = 1e-6,
     ) -> None:
         super().__init__()
         name = type(self).__name__
+        _require(
+            lr_schedule in ("constant", "plateau", "cosine"),
+            f"{name}: lr_schedule must be constant, plateau or cosine, got {lr_schedule!r}",
+        )
+        _require(
+            output in ("absolute", "delta"),
+            f"{name}: output must be 'absolute' or 'delta', got {output!r}",
+        )
+        _require(
+            latent_init_std is None or 0 < latent_init_std < float(np.exp(logvar_bound / 2)),
+            f"{name}: latent_init_std must be positive and below e^(logvar_bound / 2)",
+        )
+        _require(0 < lr_factor < 1, f"{name}: lr_factor must be in (0, 1), got {lr_factor}")
+        _require(lr_patience >= 0 and lr_min >= 0, f"{name}: lr_patience, lr_min must be >= 0")
         _require(
             data is not None,
             f"{name}: 'data' (the dataset layout) is missing; hdril fit links it from the "
@@ -219,11 +253,21 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
 
     def build_net(self) -> DynamicsNet:
         hp = self.hparams
+        encoder = self.build_encoder()
+        latent = GaussianLatent(hp.log_variance_as_std, hp.logvar_bound)
+        init_std = hp.get("latent_init_std")
+        if init_std is not None:
+            head = encoder.fc[-1]
+            half = head.out_features // 2
+            with torch.no_grad():
+                head.weight[half:].mul_(0.1)
+                head.bias[half:].fill_(latent.raw_for_std(init_std))
         return DynamicsNet(
-            self.build_encoder(),
-            GaussianLatent(hp.log_variance_as_std, hp.logvar_bound),
+            encoder,
+            latent,
             self.build_decoder(),
             encoder_reads=hp.encoder_reads,
+            output=hp.get("output", "absolute"),
         )
 
     # -- normalisation ---------------------------------------------------------------------
@@ -359,16 +403,29 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         decoder = [p for net in self.nets for p in net.decoder.parameters()]
         return encoder, decoder
 
-    def configure_optimizers(self) -> torch.optim.Optimizer:
+    def configure_optimizers(self) -> Any:
         encoder, decoder = self.param_groups()
         grouped = {id(p) for p in encoder + decoder}
         missing = [n for n, p in self.named_parameters() if id(p) not in grouped]
         assert not missing, f"parameters in no optimiser group: {missing}"
         hp = self.hparams
-        return torch.optim.Adam(
+        optimizer = torch.optim.Adam(
             [
                 {"params": encoder, "lr": hp.encoder_lr, "name": "encoder"},
                 {"params": decoder, "lr": hp.decoder_lr, "name": "decoder"},
             ],
             weight_decay=hp.weight_decay,
         )
+        if hp.lr_schedule == "plateau":
+            scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
+                optimizer, factor=hp.lr_factor, patience=hp.lr_patience, min_lr=hp.lr_min
+            )
+            config = {"scheduler": scheduler, "monitor": "val/err_cm/all", "strict": False}
+            return {"optimizer": optimizer, "lr_scheduler": config}
+        if hp.lr_schedule == "cosine":
+            epochs = self.trainer.max_epochs if self.trainer.max_epochs not in (None, -1) else 100
+            cosine = torch.optim.lr_scheduler.CosineAnnealingLR(
+                optimizer, T_max=max(1, epochs), eta_min=hp.lr_min
+            )
+            return {"optimizer": optimizer, "lr_scheduler": cosine}
+        return optimizer

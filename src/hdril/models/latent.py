@@ -9,6 +9,7 @@ neither ``exp`` nor the KL's ``log`` can overflow, whatever the learning rate do
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -39,6 +40,14 @@ class GaussianLatent(nn.Module):
             raise ValueError(f"latent log-variance bound must be positive, got {bound}")
         self.log_variance_as_std = log_variance_as_std
         self.bound = bound
+
+    def raw_for_std(self, std: float) -> float:
+        """The encoder output that gives standard deviation ``std`` (inverse of the bound)."""
+        if self.log_variance_as_std:
+            limit = math.exp(self.bound / 2)
+            return limit * math.atanh(std / limit)
+        logvar = 2.0 * math.log(std)
+        return self.bound * math.atanh(logvar / self.bound)
 
     def forward(
         self, stats: Tensor, sample: bool, generator: torch.Generator | None = None

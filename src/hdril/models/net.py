@@ -16,6 +16,7 @@ from hdril.models.encoder import RecurrentEncoder
 from hdril.models.latent import GaussianLatent
 
 EncoderReads = Literal["window", "observed"]
+Output = Literal["absolute", "delta"]
 
 
 @dataclass
@@ -33,6 +34,8 @@ class DynamicsNet(nn.Module):
     ``encoder_reads="window"`` (paper): the encoder runs over the observed states and then over the
     states to predict (teacher-forced in training, its own predictions otherwise).
     ``"observed"``: it reads the observed states only, so training and test see the same inputs.
+    ``output="delta"``: the decoder's outputs are offsets from the last observed state instead of
+    absolute states, so the first predicted ticks start where the robot is (the paper: absolute).
     """
 
     def __init__(
@@ -41,8 +44,10 @@ class DynamicsNet(nn.Module):
         latent: GaussianLatent,
         decoder: nn.Module,
         encoder_reads: EncoderReads = "window",
+        output: Output = "absolute",
     ) -> None:
         super().__init__()
+        self.output = output
         self.encoder = encoder
         self.latent = latent
         self.decoder = decoder
@@ -68,4 +73,6 @@ class DynamicsNet(nn.Module):
             enc = self.encoder(observed, None, steps)
         lat = self.latent(enc.stats, sample=sample, generator=generator)
         pred = self.decoder(lat.z, steps)
+        if self.output == "delta":
+            pred = pred + observed[:, -1:]
         return NetOutput(pred, enc.next_states, lat.kl, lat.mean, lat.std)

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from hdril.errors import HdrilError
+from hdril.eval.stats import wilson_interval
 
 SCHEMA = 1
 EVALUATION_FILE = "evaluation.json"
@@ -195,20 +196,6 @@ class EvalRun:
 
 
 # -- small helpers ------------------------------------------------------------------------------
-def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval: stays inside [0, 1] and is sensible at 0/n and n/n, where the
-    normal approximation collapses to a zero-width interval."""
-    if trials <= 0:
-        return (0.0, 1.0)
-    p = successes / trials
-    denom = 1 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / denom
-    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == trials else min(1.0, centre + half)
-    return (low, high)
-
-
 def _need(data: Mapping[str, Any], key: str, where: str) -> Any:
     if key not in data:
         raise HdrilError(f"{where}: missing field {key!r}")

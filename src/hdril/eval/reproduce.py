@@ -1,0 +1,306 @@
+"""``hdril reproduce``: the paper's comparison, end to end, from one command.
+
+Generates (or reuses) the train and test files, trains every variant of the paper's Table 2 and
+the planner with the configs in ``conf/<task>/`` (each a real ``hdril fit`` in its own process),
+evaluates all of them on the same held-out starts (HDR-IL = planner + ResInt Multi), adds the
+expert's upper bound, and writes one comparison table with the exact commands, seeds and versions.
+
+Scales: ``small`` (a few dozen demos, small networks, minutes: demos and tests) and ``paper``
+(the paper's 2,500 / 4,700 training demos and 127 / 281 test starts, Table 1 sizes; hours).
+Everything is resumable: finished data files, trained runs (their ``last.ckpt``) and finished
+evaluations are kept and reused when the same command runs again.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hdril.errors import HdrilError
+
+# Table 2's rows (and the extra ODE variant when asked for), in the paper's order.
+TABLE2 = (
+    "gru_gru",
+    "res",
+    "int",
+    "resint",
+    "gru_gru_multi",
+    "res_multi",
+    "int_multi",
+    "resint_multi",
+)
+HDR_IL = "hdr_il"
+PLANNER = "planner"
+
+
+@dataclass(frozen=True)
+class Scale:
+    """Data sizes, the overlay configs laid on each variant's config, and time budgets."""
+
+    train_demos: dict[str, int]
+    test_demos: dict[str, int]
+    profile: str  # overlay of the dynamics variants' configs
+    planner_profile: str  # overlay of the planner's config
+    budgets: dict[str, str] = field(default_factory=dict)  # name -> trainer.max_time
+    default_budget: str | None = None
+
+
+SCALES = {
+    "small": Scale(
+        {"table_lift": 48, "peg_in_hole": 16},
+        {"table_lift": 10, "peg_in_hole": 4},
+        "scale/small.yaml",
+        "scale/small.yaml",
+    ),
+    "paper": Scale(
+        {"table_lift": 2500, "peg_in_hole": 4700},
+        {"table_lift": 127, "peg_in_hole": 281},
+        "scale/paper.yaml",
+        "scale/paper_planner.yaml",
+        # the issue's goal: HDR-IL's dynamics models in 30 minutes; the other rows get less
+        budgets={"resint_multi": "00:00:30:00", PLANNER: "00:00:08:00"},
+        default_budget="00:00:10:00",
+    ),
+}
+
+
+@dataclass
+class ReproduceRequest:
+    task: str
+    scale: str
+    out: Path
+    conf_dir: Path = Path("conf")
+    data_dir: Path | None = None
+    seed: int = 0
+    workers: int = 2
+    jobs: int = 2
+    variants: tuple[str, ...] | None = None
+    samples: int = 8
+    gifs: int = 1
+    extra_fit_args: tuple[str, ...] = ()
+    budgets: dict[str, str] = field(default_factory=dict)  # overrides of the scale's budgets
+
+    def check(self) -> None:
+        if self.scale not in SCALES:
+            raise HdrilError(f"--scale must be one of {sorted(SCALES)}, got {self.scale!r}")
+        if self.workers < 1 or self.jobs < 1:
+            raise HdrilError("--workers and --jobs must be at least 1")
+        scale = SCALES[self.scale]
+        if self.task not in scale.train_demos:
+            raise HdrilError(f"--task must be one of {sorted(scale.train_demos)}, got {self.task}")
+
+
+def available_variants(conf_dir: Path, task: str, wanted: tuple[str, ...] | None) -> list[str]:
+    """Table 2 variants with a config for ``task`` (or exactly ``wanted``, each checked)."""
+    names = list(wanted or [v for v in TABLE2 if (conf_dir / task / f"{v}.yaml").is_file()])
+    for name in names:
+        if not (conf_dir / task / f"{name}.yaml").is_file():
+            raise HdrilError(f"no config {conf_dir / task / name}.yaml for variant {name!r}")
+    if "resint_multi" not in names:
+        raise HdrilError("HDR-IL needs the resint_multi variant")
+    if not (conf_dir / task / f"{PLANNER}.yaml").is_file():
+        raise HdrilError(f"no planner config {conf_dir / task / PLANNER}.yaml")
+    return names
+
+
+def _hdril(*args: str) -> list[str]:
+    return [sys.executable, "-m", "hdril.cli", *args]
+
+
+def _run(cmd: list[str], log: Path, threads: int) -> None:
+    """Run one command with its output in ``log``; a failure names the log."""
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))
+    env.setdefault("WANDB_MODE", "offline")
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("a") as handle:
+        handle.write(f"$ {shlex.join(cmd)}\n")
+        handle.flush()
+        code = subprocess.call(cmd, stdout=handle, stderr=subprocess.STDOUT, env=env)
+    if code != 0:
+        tail = log.read_text().splitlines()[-15:]
+        raise HdrilError(f"command failed ({code}); see {log}:\n  " + "\n  ".join(tail))
+
+
+class Reproduction:
+    """The steps of one ``reproduce`` run; ``say`` receives progress lines."""
+
+    def __init__(self, request: ReproduceRequest, say: Callable[[str], None] = print) -> None:
+        request.check()
+        self.request = request
+        self.scale = SCALES[request.scale]
+        self.say = say
+        self.out = request.out
+        self.data = request.data_dir or (self.out / "data")
+        self.train_path = self.data / request.task / "train.h5"
+        self.test_path = self.data / request.task / "test.h5"
+        self.variants = available_variants(request.conf_dir, request.task, request.variants)
+        self.commands: list[str] = []
+
+    # -- data --------------------------------------------------------------------------------
+    def generate(self) -> None:
+        req = self.request
+        for split, path, demos in (
+            ("train", self.train_path, self.scale.train_demos[req.task]),
+            ("test", self.test_path, self.scale.test_demos[req.task]),
+        ):
+            cmd = _hdril(
+                "generate",
+                "--task", req.task,
+                "--split", split,
+                "--demos", str(demos),
+                "--workers", str(req.workers),
+                "--seed", str(req.seed),
+                "--out", str(path),
+                "--quiet",
+            )  # fmt: skip
+            self.say(f"data: {split} {demos} demos -> {path}")
+            self.commands.append(shlex.join(["hdril", *cmd[3:]]))
+            _run(cmd, self.out / "logs" / f"generate_{split}.log", threads=1)
+
+    # -- training ------------------------------------------------------------------------------
+    def fit_args(self, name: str) -> list[str]:
+        req = self.request
+        profile = self.scale.planner_profile if name == PLANNER else self.scale.profile
+        args = ["-c", str(req.conf_dir / req.task / f"{name}.yaml")]
+        args += ["-c", str(req.conf_dir / profile)]
+        budget = req.budgets.get(name) or self.scale.budgets.get(name) or self.scale.default_budget
+        if budget:
+            args += ["--trainer.max_time", budget]
+        args += [
+            "--data.train_path", str(self.train_path),
+            "--data.test_path", str(self.test_path),
+            "--run_root", str(self.out / "runs"),
+            "--run_name", f"seed{req.seed}",
+            "--seed_everything", str(req.seed),
+            *req.extra_fit_args,
+        ]  # fmt: skip
+        return args
+
+    def run_dir(self, name: str) -> Path:
+        variant = PLANNER if name == PLANNER else name
+        return self.out / "runs" / self.request.task / variant / f"seed{self.request.seed}"
+
+    def _fit(self, name: str, threads: int) -> None:
+        run = self.run_dir(name)
+        log = self.out / "logs" / f"fit_{name}.log"
+        done = run / "FINISHED"
+        if done.is_file():
+            self.say(f"fit: {name} already trained ({run})")
+            return
+        args = ["fit", *self.fit_args(name)]
+        if (run / "checkpoints" / "last.ckpt").is_file():
+            args += ["--ckpt_path", "last"]  # resume an interrupted fit
+        elif run.is_dir() and any(run.iterdir()):
+            aside = run.with_name(f"{run.name}.incomplete-{int(time.time())}")
+            run.rename(aside)  # a fit that died before its first checkpoint: kept, not deleted
+            self.say(f"fit: {name}: moved an incomplete run aside to {aside}")
+        started = time.perf_counter()
+        self.say(f"fit: {name} ...")
+        _run(_hdril(*args), log, threads)
+        done.write_text(f"{time.perf_counter() - started:.1f} s\n")
+        self.say(f"fit: {name} done in {time.perf_counter() - started:.0f} s")
+
+    def train(self) -> None:
+        # HDR-IL's parts first: they have the longest budgets and matter most
+        names = [n for n in ("resint_multi", PLANNER) if n in self.variants or n == PLANNER]
+        names += [n for n in self.variants if n not in names]
+        for name in names:
+            self.commands.append(shlex.join(["hdril", "fit", *self.fit_args(name)]))
+        jobs = min(self.request.jobs, len(names))
+        threads = max(1, (os.cpu_count() or 1) // jobs)
+        with ThreadPoolExecutor(jobs) as pool:
+            for future in [pool.submit(self._fit, name, threads) for name in names]:
+                future.result()
+
+    # -- evaluation ----------------------------------------------------------------------------
+    def evaluations(self) -> list[tuple[str, list[str]]]:
+        """(directory name, evaluate arguments) of every row of the comparison."""
+        req = self.request
+        common = [
+            "--test", str(self.test_path),
+            "--workers", str(req.workers),
+            "--samples", str(req.samples),
+            "--seed", str(req.seed),
+            "--gifs", str(req.gifs),
+        ]  # fmt: skip
+        best = {n: str(self.run_dir(n) / "checkpoints" / "best.ckpt") for n in self.variants}
+        planner = str(self.run_dir(PLANNER) / "checkpoints" / "best.ckpt")
+        rows = [("expert", ["--expert", *common])]
+        rows.append((HDR_IL, ["--ckpt", best["resint_multi"], "--planner", planner, *common]))
+        rows += [(name, ["--ckpt", best[name], *common]) for name in self.variants]
+        return rows
+
+    def evaluate(self) -> list[dict[str, Any]]:
+        results = []
+        for name, args in self.evaluations():
+            out = self.out / "eval" / name
+            cmd = _hdril("evaluate", "--task", self.request.task, *args, "--out", str(out))
+            self.commands.append(shlex.join(["hdril", *cmd[3:]]))
+            if not (out / "evaluation.json").is_file():
+                self.say(f"evaluate: {name} ...")
+                threads = max(1, (os.cpu_count() or 1) // self.request.workers)
+                _run(cmd, self.out / "logs" / f"evaluate_{name}.log", threads)
+            results.append(json.loads((out / "evaluation.json").read_text()))
+        return results
+
+    # -- all ---------------------------------------------------------------------------------
+    def run(self) -> Path:
+        started = time.perf_counter()
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.generate()
+        self.train()
+        results = self.evaluate()
+        from hdril.eval.evaluate import (
+            comparison_table,
+            package_versions,
+        )  # after training: torch-heavy
+
+        table = comparison_table(results)
+        req = self.request
+        summary = {
+            "task": req.task,
+            "scale": req.scale,
+            "seed": req.seed,
+            "train_path": str(self.train_path),
+            "test_path": str(self.test_path),
+            "evaluations": [str(self.out / "eval" / name) for name, _ in self.evaluations()],
+            "commands": self.commands,
+            "versions": package_versions(),
+            "wall_s": round(time.perf_counter() - started, 1),
+        }
+        (self.out / "comparison.json").write_text(json.dumps(summary, indent=2) + "\n")
+        lines = [
+            f"# {req.task}: variants compared ({req.scale} scale, seed {req.seed})",
+            "",
+            f"{results[0]['num_starts']} held-out starts from `{self.test_path}`; error per "
+            f"{results[0]['errors']['group_by']} in cm (mean ± one s.d. over predicted ticks); "
+            "success = the task's own check after IK execution, 95 % Wilson interval.",
+            "",
+            table,
+            "## Commands",
+            "",
+            "```bash",
+            f"hdril reproduce --task {req.task} --scale {req.scale} --seed {req.seed} "
+            f"--out {self.out}",
+            "# which ran:",
+            *self.commands,
+            "```",
+            "",
+            "## Versions",
+            "",
+            *(f"- {k} {v}" for k, v in summary["versions"].items()),
+            "",
+        ]
+        (self.out / "comparison.md").write_text("\n".join(lines))
+        self.say(table)
+        self.say(f"comparison: {self.out / 'comparison.md'}")
+        return self.out / "comparison.md"

@@ -1,0 +1,201 @@
+"""``hdril evaluate``: the expert's upper bound, a trained HDR-IL, the table, the files, errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hdril.cli import main as hdril
+from hdril.data.datamodule import DemoDataModule
+from hdril.errors import HdrilError
+from hdril.eval.evaluate import EvaluationRequest, comparison_table, error_table, evaluate
+from hdril.eval.stats import Rate, wilson_interval
+from hdril.lightning_cli import main as lightning
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_wilson_interval_known_values() -> None:
+    low, high = wilson_interval(5, 10)
+    assert low == pytest.approx(0.2366, abs=1e-4) and high == pytest.approx(0.7634, abs=1e-4)
+    low, high = wilson_interval(0, 10)
+    assert low == 0.0 and high == pytest.approx(0.2775, abs=1e-4)
+    low, high = wilson_interval(127, 127)
+    assert high == 1.0 and low == pytest.approx(0.9706, abs=1e-4)
+    assert Rate(3, 4).to_dict()["rate"] == 0.75
+
+
+def test_error_table_by_hand(table_lift_train: Path) -> None:
+    spec = DemoDataModule(table_lift_train).spec
+    demos = np.zeros((2, 70, 21))
+    projected = demos.copy()
+    # right gripper 3 cm off in x, left 4 cm off in y -> 5 cm per tick, from tick 1 on
+    projected[:, :, 0] += 0.03
+    projected[:, :, 8] += 0.04
+    projected[1, 10:, 0] += 0.03  # second start: 6 and 4 cm -> sqrt(52) cm after grasp
+    groups = np.repeat(np.arange(6), spec.primitive_ticks)[None].repeat(2, axis=0)
+    table = error_table(spec, projected, demos, groups, list(spec.primitive_names))
+    assert table["mean_cm"][0] == pytest.approx(5.0)
+    assert table["std_cm"][0] == pytest.approx(0.0, abs=1e-9)
+    assert table["mean_cm"][1] == pytest.approx((5 + np.sqrt(52)) / 2)
+
+
+@pytest.fixture(scope="module")
+def trained(table_lift_train: Path, table_lift_test: Path, tmp_path_factory) -> dict[str, Path]:
+    """A quickly trained ResInt Multi and planner (seconds): real checkpoints, poor models."""
+    runs = tmp_path_factory.mktemp("runs")
+    out = {}
+    for name in ("resint_multi", "planner", "gru_gru"):
+        args = [
+            "fit", "-c", str(ROOT / f"conf/table_lift/{name}.yaml"),
+            "-c", str(ROOT / "conf/scale/small.yaml"),
+            "--model.init_args.hidden_size", "16", "--trainer.max_epochs", "3",
+            "--data.train_path", str(table_lift_train), "--data.test_path", str(table_lift_test),
+            "--data.batch_size", "4", "--run_root", str(runs),
+        ]  # fmt: skip
+        assert lightning(args) == 0
+        out[name] = runs / "table_lift" / name / "seed0" / "checkpoints" / "best.ckpt"
+    return out
+
+
+def test_expert_through_the_control_path_is_the_upper_bound(
+    table_lift_test: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "expert"
+    result = evaluate(EvaluationRequest(test_path=table_lift_test, out=out, command="test"))
+    assert result["variant"] == "expert" and result["num_starts"] == 4
+    assert result["success"]["open_loop"]["successes"] == 4
+    assert result["success"]["replanned"] is None
+    assert max(result["errors"]["mean_cm"]) == 0.0
+    assert json.loads((out / "evaluation.json").read_text()) == result
+    with np.load(out / "projections.npz") as npz:
+        np.testing.assert_array_equal(npz["demo"], npz["mean"])
+        assert npz["std"].shape == (4, 70, 21) and not npz["std"].any()
+
+
+def test_hdr_il_evaluation_writes_everything(
+    trained: dict[str, Path], table_lift_test: Path, tmp_path: Path, capsys
+) -> None:
+    out = tmp_path / "hdr_il"
+    code = hdril(
+        [
+            "evaluate", "--task", "table_lift", "--ckpt", str(trained["resint_multi"]),
+            "--planner", str(trained["planner"]), "--test", str(table_lift_test),
+            "--samples", "3", "--gifs", "1", "--max-starts", "3", "--out", str(out),
+        ]
+    )  # fmt: skip
+    assert code == 0
+    result = json.loads((out / "evaluation.json").read_text())
+    assert result["label"] == "HDR-IL" and result["uses_planner"]
+    assert result["num_starts"] == 3 and len(result["rollouts"]) == 3
+    open_loop = result["success"]["open_loop"]
+    assert open_loop["successes"] == sum(r["success"] for r in result["rollouts"])
+    replanned = result["success"]["replanned"]
+    assert replanned["successes"] == sum(r["replanned_success"] for r in result["rollouts"])
+    assert 0.0 <= result["planner_accuracy"] <= 1.0
+    assert np.array(result["planner_confusion"]["matrix"]).shape == (7, 7)
+    assert result["errors"]["names"] == ["grasp", "move", "lift", "extend", "place", "retract"]
+    assert all(v > 0 for v in result["errors"]["mean_cm"])
+    gif = out / result["rollouts"][0]["gif"]
+    assert gif.is_file() and gif.stat().st_size > 1000
+    with np.load(out / "projections.npz") as npz:
+        assert npz["mean"].shape == (3, 70, 21) and (npz["std"][:, 1:] > 0).any()
+    table = (out / "evaluation.md").read_text()
+    assert "| HDR-IL |" in table and "success (re-planned)" in table
+    assert "HDR-IL" in capsys.readouterr().out
+    # the same command again refuses to overwrite the finished evaluation
+    with pytest.raises(HdrilError, match="already holds an evaluation"):
+        evaluate(
+            EvaluationRequest(test_path=table_lift_test, out=out, checkpoint=trained["gru_gru"])
+        )
+
+
+def test_same_seed_same_evaluation(
+    trained: dict[str, Path], table_lift_test: Path, tmp_path: Path
+) -> None:
+    runs = []
+    for k in range(2):
+        request = EvaluationRequest(
+            test_path=table_lift_test,
+            out=tmp_path / str(k),
+            checkpoint=trained["resint_multi"],
+            samples=2,
+            max_starts=2,
+            replan=False,
+        )
+        evaluate(request)
+        with np.load(tmp_path / str(k) / "projections.npz") as npz:
+            runs.append(npz["mean"])
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_comparison_table_format() -> None:
+    def result(label: str, rate: int) -> dict:
+        return {
+            "label": label,
+            "errors": {
+                "group_by": "primitive",
+                "names": ["a", "b"],
+                "mean_cm": [1.234, float("nan")],
+                "std_cm": [0.5, float("nan")],
+                "all_mean_cm": 1.0,
+                "all_std_cm": 0.1,
+            },
+            "success": {"open_loop": Rate(rate, 10).to_dict(), "replanned": None},
+            "planner_accuracy": None,
+        }
+
+    lines = comparison_table([result("X", 5), result("Y", 10)]).splitlines()
+    assert lines[0].startswith("| model | a | b | all | success (open loop)")
+    assert lines[2] == "| X | 1.23 ± 0.50 | — | 1.00 ± 0.10 | 50 % [24, 76] (5/10) | — | — |"
+    assert "100 % [72, 100] (10/10)" in lines[3]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--expert", "--ckpt", "x.ckpt"], "either --ckpt"),
+        (["--ckpt", "missing.ckpt"], "no such checkpoint"),
+        (["--expert"], "--expert needs --out"),
+    ],
+)
+def test_bad_arguments_are_named(
+    args: list[str], message: str, table_lift_test: Path, capsys
+) -> None:
+    assert hdril(["evaluate", "--test", str(table_lift_test), *args]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_wrong_kinds_of_checkpoint_are_named(
+    trained: dict[str, Path], table_lift_test: Path, tmp_path: Path
+) -> None:
+    with pytest.raises(HdrilError, match="not a dynamics model"):
+        evaluate(EvaluationRequest(table_lift_test, tmp_path / "a", checkpoint=trained["planner"]))
+    with pytest.raises(HdrilError, match="needs a Multi model"):
+        evaluate(
+            EvaluationRequest(
+                table_lift_test,
+                tmp_path / "b",
+                checkpoint=trained["gru_gru"],
+                planner=trained["planner"],
+            )
+        )
+    with pytest.raises(HdrilError, match="peg_in_hole"):
+        evaluate(EvaluationRequest(table_lift_test, tmp_path / "c", task="peg_in_hole"))
+    assert not (tmp_path / "a").exists()  # nothing written for a refused evaluation
+
+
+def test_nan_checkpoint_weights_are_reported(
+    trained: dict[str, Path], table_lift_test: Path, tmp_path: Path
+) -> None:
+    ckpt = torch.load(trained["gru_gru"], weights_only=True)
+    key = next(k for k in ckpt["state_dict"] if k.endswith("weight"))
+    ckpt["state_dict"][key] = torch.full_like(ckpt["state_dict"][key], float("nan"))
+    broken = tmp_path / "broken.ckpt"
+    torch.save(ckpt, broken)
+    with pytest.raises(HdrilError, match="NaN"):
+        evaluate(EvaluationRequest(table_lift_test, tmp_path / "nan", checkpoint=broken))
