@@ -34,6 +34,7 @@ bench: $(STAMP)
 	$(BIN)/hdril generate --task table_lift --split train --demos 64 --workers 2 --seed 0 \
 		--out runs/bench/table_lift_train.h5 --quiet
 	$(BIN)/python bench/training.py --data runs/bench/table_lift_train.h5 --repeats 3 --batches 3
+	$(BIN)/python bench/sweep.py --data runs/bench/table_lift_train.h5 --trials 6 --repeats 3
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -24,7 +24,7 @@ from typing import Any, Literal
 
 import torch
 from lightning.pytorch import LightningModule, Trainer
-from lightning.pytorch.callbacks import BasePredictionWriter, ModelCheckpoint
+from lightning.pytorch.callbacks import BasePredictionWriter, Callback, ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.loggers import CSVLogger, Logger, TensorBoardLogger
 from lightning.pytorch.utilities.rank_zero import rank_zero_info, rank_zero_warn
@@ -275,26 +275,49 @@ class HdrilCLI(LightningCLI):
         return super().instantiate_trainer(**kwargs)
 
 
+def cli_arguments(argv: list[str]) -> dict[str, Any]:
+    """The LightningCLI arguments every hdril entry point uses, for ``argv``.
+
+    One place, so ``main``, ``run_cli`` and tools that only parse a config (the sweep's config-key
+    check) see exactly the same schema.
+    """
+    return {
+        # Any LightningModule with a ``data`` init argument: dynamics models and the planner.
+        "model_class": LightningModule,
+        "datamodule_class": DemoDataModule,
+        "subclass_mode_model": True,
+        "seed_everything_default": 0,
+        "save_config_kwargs": {"overwrite": True},
+        "auto_configure_optimizers": False,
+        "args": list(argv),
+    }
+
+
+def run_cli(argv: list[str], callbacks: list[Callback] | None = None) -> HdrilCLI:
+    """Run one ``fit|validate|test|predict`` in this process and return the finished CLI.
+
+    For programs that drive training themselves (the Optuna sweep): unlike ``main`` every error
+    propagates, and the returned CLI has ``run_dir``, ``trainer`` and ``model``. ``callbacks`` are
+    added to the configured ones through LightningCLI's ``trainer_defaults`` (objects such as a
+    pruning callback bound to a live trial cannot be written in a config file).
+    """
+    # LightningCLI warns when ``args`` and ``sys.argv`` both hold arguments, which is always the
+    # case when a caller hands its own argv over.
+    warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
+    kwargs = cli_arguments(argv)
+    if callbacks:
+        kwargs["trainer_defaults"] = {"callbacks": list(callbacks)}
+    return HdrilCLI(**kwargs)
+
+
 def main(argv: list[str]) -> int:
     """Run ``fit|validate|test|predict`` with LightningCLI; returns the exit status.
 
     Problems with the user's input (bad config values, missing files) print one
     ``hdril: error: ...`` line and return 2; argument-parsing errors are reported by the parser.
     """
-    # LightningCLI warns when ``args`` and ``sys.argv`` both hold arguments, which is always the
-    # case when ``hdril fit ...`` hands its own argv over.
-    warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
     try:
-        HdrilCLI(
-            # Any LightningModule with a ``data`` init argument: dynamics models and the planner.
-            model_class=LightningModule,
-            datamodule_class=DemoDataModule,
-            subclass_mode_model=True,
-            seed_everything_default=0,
-            save_config_kwargs={"overwrite": True},
-            auto_configure_optimizers=False,
-            args=list(argv),
-        )
+        run_cli(list(argv))
     except SystemExit as exc:
         code = exc.code
         return code if isinstance(code, int) else (0 if code is None else 2)

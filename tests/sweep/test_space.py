@@ -1,0 +1,159 @@
+"""Search-space files: the committed ones are Table 1's ranges, and bad ones fail clearly."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from hdril.errors import HdrilError
+from hdril.sweep.space import (
+    check_config_keys,
+    format_value,
+    load_space,
+    normalize_key,
+    parse_assignments,
+    parse_space,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+SPACES = sorted((ROOT / "sweeps").glob("*/*.yaml"))
+LR = "model.init_args.encoder_lr"
+
+# The paper's appendix, Table 1, "Parameters Searched" column, transcribed: one range per task
+# (it applies to the planning, single and multi models alike). The table-lift block has no GAT
+# heads row; the issue and design §5.1 search heads {1, 2} for both tasks.
+TABLE_1: dict[str, dict[str, dict[str, Any]]] = {
+    "table_lift": {
+        "model.init_args.encoder_lr": {"type": "float", "low": 1e-5, "high": 2e-4, "log": True},
+        "model.init_args.decoder_lr": {"type": "float", "low": 1e-5, "high": 2e-4, "log": True},
+        "model.init_args.hidden_size": {"type": "int", "low": 100, "high": 1024},
+        "model.init_args.encoder_fc_layers": {"type": "int", "low": 3, "high": 18},
+        "model.init_args.decoder_fc_layers": {"type": "int", "low": 3, "high": 19},
+        "model.init_args.gat_layers": {"type": "categorical", "choices": [1, 2]},
+        "model.init_args.gat_heads": {"type": "categorical", "choices": [1, 2]},
+    },
+    "peg_in_hole": {
+        "model.init_args.encoder_lr": {"type": "float", "low": 1e-5, "high": 2e-4, "log": True},
+        "model.init_args.decoder_lr": {"type": "float", "low": 8e-7, "high": 2e-4, "log": True},
+        "model.init_args.hidden_size": {"type": "int", "low": 100, "high": 1024},
+        "model.init_args.encoder_fc_layers": {"type": "int", "low": 3, "high": 20},
+        "model.init_args.decoder_fc_layers": {"type": "int", "low": 3, "high": 21},
+        "model.init_args.gat_layers": {"type": "categorical", "choices": [1, 2]},
+        "model.init_args.gat_heads": {"type": "categorical", "choices": [1, 2]},
+    },
+}
+MODELS = {
+    "planner": ("hdril.models.planner.Planner", "val/loss"),
+    "single": ("hdril.models.variants.ResInt", "val/err_cm/all"),
+    "multi": ("hdril.models.variants.ResIntMulti", "val/err_cm/all"),
+}
+
+
+def test_a_planning_single_and_multi_space_per_task() -> None:
+    assert {(p.parent.name, p.stem) for p in SPACES} == {
+        (task, model) for task in TABLE_1 for model in MODELS
+    }
+
+
+@pytest.mark.parametrize("path", SPACES, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_space_file_has_table_1_ranges(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(ROOT)  # space paths are relative to where hdril runs
+    space = load_space(path.relative_to(ROOT))
+    assert {p.key: p.as_dict() for p in space.params} == TABLE_1[path.parent.name]
+    model_class, metric = MODELS[path.stem]
+    base = yaml.safe_load((ROOT / space.base).read_text())
+    assert space.base == f"conf/{path.parent.name}/{Path(space.base).name}"
+    assert base["model"]["class_path"] == model_class
+    assert space.metric == metric and space.direction == "minimize"
+    assert space.default_study_name() == f"{path.parent.name}-{path.stem}"
+    # Every searched key is a real argument of the model, at both ends of its range.
+    check_config_keys(space)
+
+
+def _space(**fields: Any) -> dict[str, Any]:
+    return {
+        "base": "conf/table_lift/gru_gru.yaml",
+        "params": {LR: {"type": "float", "low": 1e-5, "high": 2e-4, "log": True}},
+        **fields,
+    }
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"paramz": {}}, "unknown field(s) paramz"),
+        ({"params": {}}, "'params' must map"),
+        ({"params": {LR: {"type": "float", "low": 2e-4, "high": 1e-5}}}, "must be below"),
+        ({"params": {LR: {"type": "float", "low": 0.0, "high": 1.0, "log": True}}}, "low > 0"),
+        ({"params": {LR: {"type": "floaty", "low": 0, "high": 1}}}, "'type' must be"),
+        ({"params": {LR: {"type": "float", "low": 1e-5}}}, "'high' is missing"),
+        ({"params": {LR: {"type": "int", "low": 1.5, "high": 3}}}, "expected an integer"),
+        ({"params": {LR: {"type": "categorical", "choices": []}}}, "non-empty list"),
+        ({"params": {LR: {"type": "categorical", "choices": [1, 1]}}}, "duplicates"),
+        ({"params": {LR: {"type": "float", "low": 0, "high": 1, "lo": 2}}}, "unknown field(s) lo"),
+        (
+            {
+                "params": {
+                    "model.encoder_lr": {"type": "float", "low": 0, "high": 1},
+                    LR: {"type": "float", "low": 0, "high": 1},
+                }
+            },
+            "given twice",
+        ),
+        ({"params": {"run_root": {"type": "categorical", "choices": ["a"]}}}, "set by the sweep"),
+        ({"trial_args": {LR: 1e-4}}, "both searched and fixed"),
+        ({"direction": "down"}, "'direction' must be"),
+        ({"sampler": {"name": "grid"}}, "sampler.name"),
+        ({"pruner": "sometimes"}, "pruner.name"),
+        ({"study": "a b/c"}, "study name"),
+    ],
+)
+def test_bad_space_is_a_clear_error(fields: dict[str, Any], message: str) -> None:
+    with pytest.raises(HdrilError, match=r"space\.yaml") as info:
+        parse_space(_space(**fields), "space.yaml")
+    assert message in str(info.value)
+
+
+def test_missing_base_config(tmp_path: Path) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(_space(base=str(tmp_path / "nope.yaml"))))
+    with pytest.raises(HdrilError, match=r"nope\.yaml not found"):
+        load_space(path)
+
+
+def test_unknown_config_key_names_the_key(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(ROOT)
+    params = {
+        LR: {"type": "float", "low": 1e-5, "high": 2e-4},
+        "model.init_args.hiden_size": {"type": "int", "low": 8, "high": 16},
+    }
+    space = parse_space(_space(params=params), "typo.yaml")
+    with pytest.raises(HdrilError, match=r"params\.model\.init_args\.hiden_size") as info:
+        check_config_keys(space)
+    assert "hiden_size" in str(info.value) and "not accepted" in str(info.value)
+    wrong_type = {"data.batch_size": {"type": "float", "low": 0.5, "high": 8.5}}
+    with pytest.raises(HdrilError, match=r"params\.data\.batch_size"):
+        check_config_keys(parse_space(_space(params=wrong_type), "type.yaml"))
+    with pytest.raises(HdrilError, match=r"fixed key trainer\.max_epoch="):
+        check_config_keys(
+            replace(space, params=space.params[:1]), extra_args={"trainer.max_epoch": 3}
+        )
+
+
+def test_values_round_trip_through_the_command_line() -> None:
+    assert format_value(1e-05) == "1.0e-05"
+    assert format_value(2.5e-4) == "0.00025"
+    assert format_value(True) == "true" and format_value(None) == "null"
+    assert yaml.safe_load(format_value(8e-7)) == 8e-7
+    assert normalize_key("model.hidden_size") == "model.init_args.hidden_size"
+    assert normalize_key("data.batch_size") == "data.batch_size"
+    assert parse_assignments(["trainer.max_epochs=3", "model.gat_skip=true"]) == {
+        "trainer.max_epochs": 3,
+        "model.init_args.gat_skip": True,
+    }
+    with pytest.raises(HdrilError, match="KEY=VALUE"):
+        parse_assignments(["trainer.max_epochs"])
