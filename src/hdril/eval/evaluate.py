@@ -229,7 +229,12 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
     if request.replan and model is not None and model.per_primitive:
         assert request.checkpoint is not None
         replan_jobs = [
-            ReplanJob(int(index[i]), parameters[i], demos[i, : spec.observed], request.seed)
+            ReplanJob(
+                int(index[i]),
+                parameters[i],
+                demos[i, : spec.observed],
+                request.seed + int(index[i]),
+            )
             for i in range(n)
         ]
         replanned = list(
@@ -264,6 +269,8 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
         }
         if projections:
             entry["sequence"] = [spec.primitive_names[p] for p in projections[i].sequence]
+        if replanned is not None:
+            entry["replanned_sequence"] = [spec.primitive_names[p] for p in replanned[i].sequence]
         rollouts.append(entry)
     success = {
         "open_loop": Rate(sum(r.success for r in open_loop), n).to_dict(),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass
+from enum import Enum
 from typing import Any, ClassVar
 
 import numpy as np
@@ -40,6 +41,67 @@ class Success:
     reason: str
 
 
+class Grip(str, Enum):
+    """The four things a gripper does during one primitive."""
+
+    OPEN = "open"  # open on every tick
+    HOLD = "hold"  # closed on every tick (keeps holding what it holds)
+    CLOSE_AT_END = "close_at_end"  # open, then closed on the last ``ticks`` ticks
+    RELEASE_AT_END = "release_at_end"  # closed, then open on the last ``ticks`` ticks
+
+
+@dataclass(frozen=True)
+class GripperAction:
+    """One arm's gripper over one primitive, as declared by the task (not by demo tick index).
+
+    Executing a predicted trajectory needs the open/close command of every tick, which a state
+    trajectory does not hold; the task declares it per primitive so that it follows the
+    primitive being executed. ``ticks`` is a number or the name of the task-config field that
+    holds it (e.g. ``"release_ticks"``), so a configured expert and its schedule cannot drift.
+    """
+
+    kind: Grip
+    ticks: int | str = 0
+
+    def resolve(self, config: Any) -> int:
+        """The number of end ticks, read from ``config`` when given by field name."""
+        if not isinstance(self.ticks, str):
+            return int(self.ticks)
+        if not hasattr(config, self.ticks):
+            raise ValueError(
+                f"gripper action {self.kind.value} names no task-config field {self.ticks!r}"
+            )
+        return int(getattr(config, self.ticks))
+
+    def closed(self, tick: int, length: int, end_ticks: int) -> bool:
+        """Closed on ``tick`` (0-based position in the primitive) of a ``length``-tick primitive.
+
+        Ticks past the declared length keep the last tick's state: a learned model may run a
+        primitive longer than the expert did, and a grasp closed at its end stays closed.
+        """
+        tick = min(tick, length - 1)
+        at_end = tick >= length - end_ticks
+        if self.kind is Grip.OPEN:
+            return False
+        if self.kind is Grip.HOLD:
+            return True
+        if self.kind is Grip.CLOSE_AT_END:
+            return at_end
+        return not at_end
+
+
+OPEN = GripperAction(Grip.OPEN)
+HOLD = GripperAction(Grip.HOLD)
+
+
+def close_at_end(ticks: int | str) -> GripperAction:
+    return GripperAction(Grip.CLOSE_AT_END, ticks)
+
+
+def release_at_end(ticks: int | str) -> GripperAction:
+    return GripperAction(Grip.RELEASE_AT_END, ticks)
+
+
 class Task(ABC):
     """A bimanual task with a fixed sequence of named primitives of fixed lengths."""
 
@@ -52,6 +114,9 @@ class Task(ABC):
     parameter_names: ClassVar[tuple[str, ...]]  # per-demo sampled values, start offsets first
     # PhysicsConfig fields this task changes from the defaults (a tick stays 0.1 s).
     default_physics: ClassVar[dict[str, Any]] = {}
+    # (right, left) gripper action of each primitive, what the scripted expert commands; the
+    # closed-loop executor follows it. Empty: the task cannot be executed from predicted states.
+    gripper_schedule: ClassVar[tuple[tuple[GripperAction, GripperAction], ...]] = ()
 
     def __init__(self, config: Any) -> None:
         self.config = config
@@ -81,6 +146,29 @@ class Task(ABC):
     def physics(cls, overrides: dict[str, Any] | None = None) -> PhysicsConfig:
         """The task's physics: library defaults, then the task's own, then ``overrides``."""
         return build_config(PhysicsConfig, {**cls.default_physics, **(overrides or {})})
+
+    def gripper_closed(self, primitive: int, tick: int) -> tuple[bool, bool]:
+        """(right, left) close command on ``tick`` (0-based) of an execution of ``primitive``."""
+        if len(self.gripper_schedule) != len(self.primitive_names):
+            raise ValueError(
+                f"task {self.name!r} declares a gripper schedule for "
+                f"{len(self.gripper_schedule)} primitives, but has {len(self.primitive_names)}"
+            )
+        length = self.primitive_ticks[primitive]
+        right, left = (
+            action.closed(tick, length, action.resolve(self.config))
+            for action in self.gripper_schedule[primitive]
+        )
+        return right, left
+
+    def tick_gripper_closed(self) -> np.ndarray:
+        """(T, 2) int8: the schedule laid out over the expert's primitive sequence."""
+        rows = [
+            self.gripper_closed(p, tick)
+            for p, length in enumerate(self.primitive_ticks)
+            for tick in range(length)
+        ]
+        return np.asarray(rows, dtype=np.int8).reshape(-1, 2)
 
     def describe(self) -> dict[str, Any]:
         """Everything needed to regenerate the data, for the dataset's metadata."""

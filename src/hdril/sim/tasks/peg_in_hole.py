@@ -39,7 +39,16 @@ from hdril.sim.primitives import (
     top_down,
 )
 from hdril.sim.scene import LEFT, RIGHT, BimanualScene
-from hdril.sim.tasks.base import Success, Task, check_config
+from hdril.sim.tasks.base import (
+    HOLD,
+    OPEN,
+    GripperAction,
+    Success,
+    Task,
+    check_config,
+    close_at_end,
+    release_at_end,
+)
 
 Vec3 = tuple[float, float, float]
 WOOD = (0.55, 0.35, 0.2, 1.0)
@@ -252,6 +261,23 @@ class PegInHoleTask(Task):
         "connect_and_lift",
     )
     primitive_phases: ClassVar[tuple[int, ...]] = (0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 2)
+    # right arm positions table 1, then the left arm table 2 (the other arm stays open); both
+    # close on their handles at the end of handles_grasp and hold through the lift
+    gripper_schedule: ClassVar[tuple[tuple[GripperAction, GripperAction], ...]] = (
+        (close_at_end(2), OPEN),
+        (HOLD, OPEN),
+        (release_at_end("release_ticks"), OPEN),
+        (OPEN, OPEN),
+        (OPEN, close_at_end(2)),
+        (OPEN, HOLD),
+        (OPEN, release_at_end("release_ticks")),
+        (OPEN, OPEN),
+        (close_at_end(2), close_at_end(2)),
+        (HOLD, HOLD),
+        (HOLD, HOLD),
+        (HOLD, HOLD),
+        (HOLD, HOLD),
+    )
     parameter_names: ClassVar[tuple[str, ...]] = (
         "t1_start_dx",
         "t1_start_dy",

@@ -25,7 +25,16 @@ from hdril.sim.primitives import (
     Retract,
 )
 from hdril.sim.scene import BimanualScene
-from hdril.sim.tasks.base import Success, Task, check_config
+from hdril.sim.tasks.base import (
+    HOLD,
+    OPEN,
+    GripperAction,
+    Success,
+    Task,
+    check_config,
+    close_at_end,
+    release_at_end,
+)
 
 
 @dataclass(frozen=True)
@@ -79,6 +88,16 @@ class TableLiftTask(Task):
     primitive_ticks: ClassVar[tuple[int, ...]] = (10, 12, 12, 12, 12, 12)
     phase_names: ClassVar[tuple[str, ...]] = ("lift_and_place",)
     primitive_phases: ClassVar[tuple[int, ...]] = (0, 0, 0, 0, 0, 0)
+    # both arms alike: close on the handles in the grasp's last 2 ticks (ReachAndGrasp's
+    # close_ticks), hold while carrying, open in the place's last release_ticks, stay open
+    gripper_schedule: ClassVar[tuple[tuple[GripperAction, GripperAction], ...]] = (
+        (close_at_end(2), close_at_end(2)),
+        (HOLD, HOLD),
+        (HOLD, HOLD),
+        (HOLD, HOLD),
+        (release_at_end("release_ticks"), release_at_end("release_ticks")),
+        (OPEN, OPEN),
+    )
     parameter_names: ClassVar[tuple[str, ...]] = (
         "start_dx",
         "start_dy",
