@@ -2,7 +2,8 @@
 # The whole pipeline that exists so far, at a small scale: simulate seeded demonstrations of
 # both tasks into train/test datasets, summarise and validate them, draw one demo of each, then
 # train the planner, HDR-IL's ResInt Multi and GRU-GRU briefly, execute their projections in the
-# simulator from the held-out starts and print the comparison table (errors in cm, success).
+# simulator from the held-out starts, print the comparison table (errors in cm, success) and
+# write the HTML dashboard.
 set -euo pipefail
 HDRIL=${HDRIL:-.venv/bin/hdril}
 DEMO_DIR=${DEMO_DIR:-runs/demo}
@@ -39,4 +40,8 @@ echo "== 4. train the planner, ResInt Multi (HDR-IL) and GRU-GRU; evaluate in cl
     --data.train_path "$DATA/train.h5" --data.test_path "$DATA/test.h5" \
     --run_root "$DEMO_DIR/reproduce/runs" --ckpt_path best
 
+echo "== 5. the dashboard comparing the variants (self-contained HTML, opens from disk)"
+"$HDRIL" report "$DEMO_DIR/reproduce" --out "$DEMO_DIR/report"
+
 echo "== done: outputs in $DEMO_DIR; comparison in $DEMO_DIR/reproduce/comparison.md"
+echo "dashboard: $DEMO_DIR/report/index.html"
