@@ -2,11 +2,29 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import torch
 
 from hdril.data.generate import GenerateRequest, GeneratorSpec, generate
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _one_thread() -> Iterator[None]:
+    """Tiny tensors on 2 shared cores: one intra-op thread is faster (measured: the overfit
+    test took 44 s with 2 threads under load, 6 s with 1)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(autouse=True)
+def _no_wandb(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Nothing logs to wandb unless a test turns it on (offline, into its own folder)."""
+    monkeypatch.setenv("WANDB_MODE", "disabled")
 
 
 def make_dataset(out: Path, task: str, split: str, demos: int, seed: int = 0) -> Path:

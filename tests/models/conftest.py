@@ -1,29 +1,12 @@
-"""Fixtures for model tests: wandb off, a data spec from the real fixture file, synthetic files."""
+"""Fixtures for model tests: a data spec from the real fixture file, synthetic files."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import torch
 
 from tests.models.synthetic import write_synthetic
-
-
-@pytest.fixture(autouse=True, scope="session")
-def _one_thread() -> Iterator[None]:
-    """Tiny tensors: one intra-op thread is faster, and the 2 cores are shared (measured: the
-    overfit test took 44 s with 2 threads under load, 6 s with 1)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-@pytest.fixture(autouse=True)
-def _no_wandb(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("WANDB_MODE", "disabled")
 
 
 @pytest.fixture(scope="session")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,21 +14,6 @@ from hdril.report.runs import load_runs
 from tests.report.fabricate import fabricate_eval_dir, fabricate_study
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
-
-
-@pytest.fixture(autouse=True, scope="session")
-def _one_thread() -> Iterator[None]:
-    """Tiny tensors on 2 shared cores: one intra-op thread is faster."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-@pytest.fixture(autouse=True)
-def _no_wandb(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Nothing logs to wandb unless a test turns it on (offline, into its own folder)."""
-    monkeypatch.setenv("WANDB_MODE", "disabled")
 
 
 @pytest.fixture

@@ -1,13 +1,12 @@
-"""Fixtures for sweep tests: one torch thread, wandb off, tiny search spaces over real configs."""
+"""Fixtures for sweep tests: tiny search spaces over real configs."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
-import torch
 import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -24,20 +23,6 @@ TINY_TRIAL: dict[str, Any] = {
     "trainer.log_every_n_steps": 1,
     "checkpoint.save_last": False,
 }
-
-
-@pytest.fixture(autouse=True, scope="session")
-def _one_thread() -> Iterator[None]:
-    """Tiny tensors and 2 shared cores: one intra-op thread is faster (as in tests/models)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-@pytest.fixture(autouse=True)
-def _no_wandb(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("WANDB_MODE", "disabled")
 
 
 @pytest.fixture
