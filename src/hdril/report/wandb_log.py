@@ -121,8 +121,11 @@ def _init(**kwargs: Any) -> Any:
     import wandb
 
     try:
+        # The mode is passed explicitly: wandb reads the environment once per process (at its
+        # first setup), so a later change of WANDB_MODE would otherwise be ignored.
         return wandb.init(
             project=PROJECT,
+            mode=os.environ.get("WANDB_MODE", "offline"),
             reinit="create_new",
             settings=wandb.Settings(console="off", silent=True, x_disable_stats=True),
             **kwargs,
