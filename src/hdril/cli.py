@@ -231,7 +231,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
     elif ckpt is not None:
-        run = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
+        from hdril.models.loading import run_of
+
+        run = run_of(ckpt)
         name, n = "evaluation", 1
         while (run / name).exists():
             n += 1

@@ -31,6 +31,7 @@ from lightning.pytorch.utilities.rank_zero import rank_zero_info, rank_zero_warn
 
 from hdril.data.datamodule import DemoDataModule
 from hdril.errors import HdrilError
+from hdril.models.loading import run_of
 
 LogTo = Literal["csv", "tensorboard", "wandb"]
 _RUN_DIR_ENV = "HDRIL_RUN_DIR"
@@ -65,11 +66,6 @@ def _free_dir(base: Path, name: str) -> Path:
 def _runs_named(base: Path, name: str) -> list[Path]:
     runs = [base / name, *sorted(base.glob(f"{name}-*"))]
     return [r for r in runs if r.is_dir()]
-
-
-def _run_of(ckpt_path: Path) -> Path:
-    """The run directory a checkpoint belongs to (``<run>/checkpoints/x.ckpt`` -> ``<run>``)."""
-    return ckpt_path.parent.parent if ckpt_path.parent.name == "checkpoints" else ckpt_path.parent
 
 
 def _find_checkpoint(base: Path, name: str, which: str) -> Path:
@@ -194,7 +190,7 @@ class HdrilCLI(LightningCLI):
                 raise HdrilError(f"--ckpt_path {ckpt}: no such checkpoint file")
         if subcommand == "fit":
             if ckpt_path is not None:
-                run_dir = _run_of(ckpt_path)
+                run_dir = run_of(ckpt_path)
             elif (
                 cfg.run_name
                 and not _launched_externally()
@@ -208,7 +204,7 @@ class HdrilCLI(LightningCLI):
             else:
                 run_dir = _free_dir(base, name)
             return run_dir, ckpt_path
-        owner = _run_of(ckpt_path) if ckpt_path is not None else base / name
+        owner = run_of(ckpt_path) if ckpt_path is not None else base / name
         return _free_dir(owner, subcommand), ckpt_path
 
     def _loggers(self, cfg: Any, log_dir: Path) -> list[Logger]:

@@ -18,6 +18,8 @@ import numpy as np
 
 from hdril.control import TrajectoryExecutor
 from hdril.data.schema import DatasetMeta
+from hdril.eval.projection import Projector
+from hdril.models.loading import load_checkpoint
 
 
 @dataclass
@@ -37,11 +39,10 @@ class ReplanResult:
     sequence: list[int]
 
 
-def replan_rollout(executor: TrajectoryExecutor, projector: object, job: ReplanJob) -> ReplanResult:
+def replan_rollout(
+    executor: TrajectoryExecutor, projector: Projector, job: ReplanJob
+) -> ReplanResult:
     """Execute one start, re-projecting each primitive from the simulator's actual states."""
-    from hdril.eval.projection import Projector
-
-    assert isinstance(projector, Projector)
     projector.reseed(job.seed)
     executor.reset(job.parameters)
     observed = np.asarray(job.observed, dtype=np.float64)
@@ -78,9 +79,6 @@ def _init_worker(
 ) -> None:
     import torch
 
-    from hdril.eval.projection import Projector
-    from hdril.models.loading import load_checkpoint
-
     if single_thread:  # worker processes share the cores; the calling process keeps its setting
         torch.set_num_threads(1)
     model = load_checkpoint(dynamics)
@@ -92,7 +90,9 @@ def _init_worker(
 def _run_job(job: ReplanJob) -> ReplanResult:
     executor = _WORKER["executor"]
     assert isinstance(executor, TrajectoryExecutor)
-    return replan_rollout(executor, _WORKER["projector"], job)
+    projector = _WORKER["projector"]
+    assert isinstance(projector, Projector)
+    return replan_rollout(executor, projector, job)
 
 
 def replan_many(

@@ -38,7 +38,7 @@ from hdril.eval.closed_loop import ReplanJob, replan_many
 from hdril.eval.projection import Projection, Projector, planner_accuracy
 from hdril.eval.stats import Rate
 from hdril.models.base import DynamicsModel
-from hdril.models.loading import load_checkpoint
+from hdril.models.loading import load_checkpoint, run_of
 from hdril.models.metrics import grouped_error, tick_error_cm
 from hdril.models.planner import Planner
 
@@ -132,10 +132,7 @@ def _load_models(request: EvaluationRequest) -> tuple[DynamicsModel | None, Plan
 
 
 def _run_dir(checkpoint: Path | None) -> str | None:
-    if checkpoint is None:
-        return None
-    run = checkpoint.parent.parent if checkpoint.parent.name == "checkpoints" else checkpoint.parent
-    return str(run)
+    return None if checkpoint is None else str(run_of(checkpoint))
 
 
 def error_table(

@@ -28,9 +28,14 @@ class CheckpointClassMixin:
         checkpoint[CLASS_KEY] = f"{cls.__module__}.{cls.__qualname__}"
 
 
+def run_of(checkpoint: str | Path) -> Path:
+    """The run directory a checkpoint belongs to (``<run>/checkpoints/x.ckpt`` -> ``<run>``)."""
+    path = Path(checkpoint)
+    return path.parent.parent if path.parent.name == "checkpoints" else path.parent
+
+
 def _class_from_config(path: Path) -> str | None:
-    run = path.parent.parent if path.parent.name == "checkpoints" else path.parent
-    config = run / "config.yaml"
+    config = run_of(path) / "config.yaml"
     if not config.is_file():
         return None
     import yaml
