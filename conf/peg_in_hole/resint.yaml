@@ -16,6 +16,7 @@ model:
     kl_weight: 1.0e-3            # [0.0: no KL term]
     log_variance_as_std: false   # [true]
     fc_activation: relu          # [none]
+    fc_init: kaiming             # [torch: with relu, 18/19 layers at that init do not train]
     encoder_step_weight: 1.0     # [0.0: next-input head untrained under teacher forcing]
 data:
   train_path: data/peg_in_hole/train.h5

@@ -52,6 +52,24 @@ def test_plan_of_a_paper_scale_run(tmp_path: Path) -> None:
     assert run.train_path == tmp_path / "data/table_lift/train.h5"
 
 
+def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatch) -> None:
+    """comparison.md's ``hdril reproduce`` line, run again, asks for exactly the same run."""
+    import shlex
+
+    import hdril.eval.reproduce as reproduce
+
+    request = ReproduceRequest(
+        "table_lift", "paper", tmp_path / "out", data_dir=tmp_path / "d", seed=3, workers=1,
+        jobs=1, variants=("resint_multi", "gru_gru"), samples=4, gifs=0,
+        extra_fit_args=("--trainer.max_epochs=2",),
+        budgets={"gru_gru": "00:00:30:00", "planner": "00:00:05:00"},
+    )  # fmt: skip
+    seen: list[ReproduceRequest] = []
+    monkeypatch.setattr(reproduce.Reproduction, "run", lambda self: seen.append(self.request))
+    assert hdril(shlex.split(request.command_line())[1:]) == 0
+    assert seen == [request]
+
+
 @pytest.mark.slow
 def test_small_scale_end_to_end_and_resume(tmp_path: Path, capsys) -> None:
     out = tmp_path / "repro"

@@ -209,6 +209,7 @@ def test_ode_adaptive_solver_and_reload(table_lift_train: Path, tmp_path: Path) 
         ({"kl_weight": -1.0}, "kl_weight must be >= 0"),
         ({"encoder_lr": 0.0}, "encoder_lr must be positive"),
         ({"fc_activation": "sigmoidish"}, "fc_activation must be one of"),
+        ({"fc_init": "xavier"}, "fc_init must be one of"),
         ({"lr_schedule": "linear"}, "lr_schedule must be constant, plateau or cosine"),
         ({"lr_factor": 1.5}, "lr_factor must be in"),
         ({"latent_init_std": 0.0}, "latent_init_std must be positive"),
@@ -249,6 +250,7 @@ def test_wrong_windows_is_a_clear_error(table_lift_train: Path) -> None:
             "gat_skip": True,
         },
         {"gat_on_state": True, "gru_layers": 2},
+        {"fc_init": "kaiming", "encoder_fc_layers": 6, "decoder_fc_layers": 7},
     ],
     ids=[
         "free_running_training",
@@ -257,6 +259,7 @@ def test_wrong_windows_is_a_clear_error(table_lift_train: Path) -> None:
         "deeper",
         "gat",
         "gat_on_state",
+        "kaiming_init",
     ],
 )
 def test_options_train_and_predict(synthetic_short: Path, options: dict) -> None:

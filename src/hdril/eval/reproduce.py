@@ -89,6 +89,22 @@ class ReproduceRequest:
     extra_fit_args: tuple[str, ...] = ()
     budgets: dict[str, str] = field(default_factory=dict)  # overrides of the scale's budgets
 
+    def command_line(self) -> str:
+        """The ``hdril reproduce`` invocation that makes this request, every option spelled out."""
+        args = ["hdril", "reproduce", "--task", self.task, "--scale", self.scale]
+        args += ["--seed", str(self.seed), "--out", str(self.out)]
+        if self.data_dir is not None:
+            args += ["--data-dir", str(self.data_dir)]
+        args += ["--workers", str(self.workers), "--jobs", str(self.jobs)]
+        if self.variants:
+            args += ["--variants", *self.variants]
+        args += ["--samples", str(self.samples), "--gifs", str(self.gifs)]
+        for extra in self.extra_fit_args:
+            args.append(f"--fit-arg={extra}")
+        for name, budget in sorted(self.budgets.items()):
+            args += ["--budget", f"{name}={budget}"]
+        return shlex.join(args)
+
     def check(self) -> None:
         if self.scale not in SCALES:
             raise HdrilError(f"--scale must be one of {sorted(SCALES)}, got {self.scale!r}")
@@ -273,6 +289,7 @@ class Reproduction:
             "train_path": str(self.train_path),
             "test_path": str(self.test_path),
             "evaluations": [str(self.out / "eval" / name) for name, _ in self.evaluations()],
+            "command": req.command_line(),
             "commands": self.commands,
             "versions": package_versions(),
             "wall_s": round(time.perf_counter() - started, 1),
@@ -289,8 +306,7 @@ class Reproduction:
             "## Commands",
             "",
             "```bash",
-            f"hdril reproduce --task {req.task} --scale {req.scale} --seed {req.seed} "
-            f"--out {self.out}",
+            req.command_line(),
             "# which ran:",
             *self.commands,
             "```",

@@ -35,7 +35,7 @@ from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.models.decoder import RecurrentDecoder
 from hdril.models.encoder import RecurrentEncoder
-from hdril.models.fc import Activation
+from hdril.models.fc import FC_INITS, Activation, FcInit
 from hdril.models.graph import FeatureGraphAttention
 from hdril.models.latent import GaussianLatent
 from hdril.models.loading import CheckpointClassMixin
@@ -64,6 +64,10 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
             into latent mean and spread (paper: 18 single, 3 multi).
         decoder_fc_layers: Linear layers from decoder GRU output to a state (paper: 19 / 5).
         fc_activation: non-linearity between FC layers; ``none`` is the original's flaw.
+        fc_init: ``torch`` (PyTorch's default Linear initialisation) or ``kaiming`` (variance
+            kept through depth; see ``hdril.models.fc``). With a non-linearity the single
+            models' 18/19-layer stacks need ``kaiming``: under ``torch`` they did not leave the
+            mean trajectory.
         encoder_lr: Adam learning rate of the encoder parameter group (GAT, GRU, heads, FC).
         decoder_lr: Adam learning rate of the decoder parameter group.
         weight_decay: Adam weight decay, both groups.
@@ -110,6 +114,7 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         encoder_fc_layers: int = 3,
         decoder_fc_layers: int = 3,
         fc_activation: Activation = "relu",
+        fc_init: FcInit = "torch",
         encoder_lr: float = 2e-4,
         decoder_lr: float = 4e-5,
         weight_decay: float = 0.0,
@@ -181,6 +186,10 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
             f"{name}: fc_activation must be one of {list(_ACTIVATIONS)}, got {fc_activation!r}",
         )
         _require(
+            fc_init in FC_INITS,
+            f"{name}: fc_init must be one of {list(FC_INITS)}, got {fc_init!r}",
+        )
+        _require(
             encoder_reads in ("window", "observed"),
             f"{name}: encoder_reads must be 'window' or 'observed', got {encoder_reads!r}",
         )
@@ -239,6 +248,7 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
             graph=self.build_graph(),
             residual_indices=self.spec.object_indices() if self.uses_residual else None,
             state_graph=self.build_graph() if self.uses_graph and hp.gat_on_state else None,
+            fc_init=hp.get("fc_init", "torch"),
         )
 
     def build_decoder(self) -> nn.Module:
@@ -249,6 +259,7 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
             hp.gru_layers,
             hp.decoder_fc_layers,
             hp.fc_activation,
+            fc_init=hp.get("fc_init", "torch"),
         )
 
     def build_net(self) -> DynamicsNet:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from hdril.models.fc import Activation, mlp
+from hdril.models.fc import Activation, FcInit, mlp
 
 
 class RecurrentDecoder(nn.Module):
@@ -20,12 +20,13 @@ class RecurrentDecoder(nn.Module):
         gru_layers: int,
         fc_layers: int,
         activation: Activation,
+        fc_init: FcInit = "torch",
     ) -> None:
         super().__init__()
         self.num_features = num_features
         self.gru_layers = gru_layers
         self.gru = nn.GRU(num_features, hidden, num_layers=gru_layers, batch_first=True)
-        self.fc = mlp(hidden, hidden, num_features, fc_layers, activation)
+        self.fc = mlp(hidden, hidden, num_features, fc_layers, activation, fc_init)
 
     def forward(self, z: Tensor, steps: int) -> Tensor:
         """``steps`` states (B, steps, F) decoded from the latent ``z`` (B, hidden)."""

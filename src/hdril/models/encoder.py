@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
-from hdril.models.fc import Activation, mlp
+from hdril.models.fc import Activation, FcInit, mlp
 from hdril.models.graph import FeatureGraphAttention
 
 
@@ -48,6 +48,7 @@ class RecurrentEncoder(nn.Module):
         graph: FeatureGraphAttention | None = None,
         residual_indices: list[int] | None = None,
         state_graph: FeatureGraphAttention | None = None,
+        fc_init: FcInit = "torch",
     ) -> None:
         super().__init__()
         self.graph = graph
@@ -60,7 +61,7 @@ class RecurrentEncoder(nn.Module):
         self.next_state = nn.Linear(hidden, num_features)
         self.residual_indices = list(residual_indices or [])
         fc_in = hidden + len(self.residual_indices)
-        self.fc = mlp(fc_in, hidden, 2 * latent, fc_layers, activation)
+        self.fc = mlp(fc_in, hidden, 2 * latent, fc_layers, activation, fc_init)
 
     def _embed(self, x: Tensor) -> Tensor:
         return self.graph(x) if self.graph is not None else x

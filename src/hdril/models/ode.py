@@ -14,7 +14,7 @@ import torch
 from torch import Tensor, nn
 from torchdiffeq import odeint
 
-from hdril.models.fc import Activation, mlp
+from hdril.models.fc import Activation, FcInit, mlp
 
 FIXED_SOLVERS = ("euler", "midpoint", "rk4", "explicit_adams", "implicit_adams")
 ADAPTIVE_SOLVERS = ("dopri5", "dopri8", "bosh3", "fehlberg2", "adaptive_heun")
@@ -51,12 +51,13 @@ class ODEDecoder(nn.Module):
         step_size: float = 0.5,
         rtol: float = 1e-3,
         atol: float = 1e-4,
+        fc_init: FcInit = "torch",
     ) -> None:
         super().__init__()
         if solver not in FIXED_SOLVERS + ADAPTIVE_SOLVERS:
             raise ValueError(f"unknown ODE solver {solver!r}")
         self.field = VectorField(hidden, field_layers)
-        self.fc = mlp(hidden, hidden, num_features, fc_layers, activation)
+        self.fc = mlp(hidden, hidden, num_features, fc_layers, activation, fc_init)
         self.solver = solver
         self.options = {"step_size": step_size} if solver in FIXED_SOLVERS else None
         self.rtol, self.atol = rtol, atol

@@ -55,4 +55,5 @@ class ODE(DynamicsModel):
             step_size=hp.ode_step_size,
             rtol=hp.ode_rtol,
             atol=hp.ode_atol,
+            fc_init=hp.get("fc_init", "torch"),
         )
