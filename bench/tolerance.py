@@ -20,30 +20,29 @@ import time
 import numpy as np
 
 from hdril.control import execute_many
-from hdril.control.executor import GRIPPERS
 from hdril.data.reader import DemoDataset
+from hdril.data.spec import DataSpec
 from hdril.eval.stats import wilson_interval
-
-POSITION = slice(0, 3)
-POSE = 7  # x, y, z + quaternion per entity
 
 
 def perturbed(
     states: np.ndarray,
     primitives: np.ndarray,
     offset_cm: float,
-    grippers: int,
+    position_columns: list[int],
     rng: np.random.Generator,
 ) -> np.ndarray:
-    """``states`` (T, F) with each gripper's positions shifted as described in the module doc."""
+    """``states`` (T, F) with each gripper's positions shifted as described in the module doc.
+
+    ``position_columns``: x, y, z of every gripper in turn (``DataSpec.position_indices``).
+    """
     out = states.copy()
     first_end = int(np.argmax(primitives != primitives[0])) or len(primitives)
     ramp = np.minimum(1.0, np.arange(1, len(states) + 1) / first_end)[:, None]
-    for gripper in range(grippers):
+    for xyz in np.reshape(position_columns, (-1, 3)):
         angle = rng.uniform(0.0, 2.0 * np.pi)
         shift = offset_cm / 100.0 * np.array([np.cos(angle), np.sin(angle), 0.0])
-        columns = slice(gripper * POSE + POSITION.start, gripper * POSE + POSITION.stop)
-        out[:, columns] += ramp * shift
+        out[:, xyz] += ramp * shift
     return out
 
 
@@ -61,12 +60,13 @@ def main(argv: list[str] | None = None) -> int:
     count = len(arrays) if args.starts is None else min(args.starts, len(arrays))
     if count == 0:
         parser.error(f"{args.dataset} holds no demos")
+    columns = DataSpec.from_meta(dataset.meta).position_indices()
     rows = []
     for offset in args.offsets:
         jobs = []
         for k in range(count):
             rng = np.random.default_rng(args.seed + k)
-            targets = perturbed(arrays.states[k], arrays.primitive[k], offset, GRIPPERS, rng)
+            targets = perturbed(arrays.states[k], arrays.primitive[k], offset, columns, rng)
             jobs.append((k, arrays.parameters[k], targets, arrays.primitive[k]))
         start = time.perf_counter()
         results = execute_many(dataset.meta, jobs, workers=args.workers)

@@ -12,13 +12,13 @@ non-linearity, zero biases) keeps the variance through any depth.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, get_args
 
 from torch import nn
 
 Activation = Literal["relu", "tanh", "gelu", "elu", "leaky_relu", "none"]
 FcInit = Literal["torch", "kaiming"]
-FC_INITS = ("torch", "kaiming")
+FC_INITS: tuple[str, ...] = get_args(FcInit)
 
 _ACTIVATIONS: dict[str, type[nn.Module]] = {
     "relu": nn.ReLU,
