@@ -9,6 +9,8 @@ import pytest
 import torch
 
 from hdril.data.generate import GenerateRequest, GeneratorSpec, generate
+from tests.models.synthetic import write_synthetic
+from tests.report.fabricate import fabricate_study
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -45,3 +47,22 @@ def table_lift_test(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """4 real table-lift demos (test split, seed 0)."""
     out = tmp_path_factory.mktemp("table_lift") / "test.h5"
     return make_dataset(out, "table_lift", "test", 4)
+
+
+@pytest.fixture(scope="session")
+def synthetic_peg(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A file shaped like peg-in-hole (4 entities = 28 features, 13 primitives x 10, 3 phases)."""
+    return write_synthetic(
+        tmp_path_factory.mktemp("synthetic") / "peg.h5",
+        objects=("table_1", "table_2"),
+        primitive_ticks=(10,) * 13,
+        primitive_phases=(0,) * 4 + (1,) * 4 + (2,) * 5,
+        phase_names=("table_1", "table_2", "connect"),
+        demos=6,
+    )
+
+
+@pytest.fixture
+def study(tmp_path: Path) -> Path:
+    """Expert, GRU-GRU and HDR-IL evaluation dirs (with fake training runs) in one folder."""
+    return fabricate_study(tmp_path)

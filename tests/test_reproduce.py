@@ -9,9 +9,9 @@ import pytest
 
 from hdril.cli import main as hdril
 from hdril.errors import HdrilError
-from hdril.eval.reproduce import TABLE2, ReproduceRequest, Reproduction, available_variants
+from hdril.reproduce import TABLE2, ReproduceRequest, Reproduction, available_variants
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
 
 
@@ -56,7 +56,7 @@ def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatc
     """comparison.md's ``hdril reproduce`` line, run again, asks for exactly the same run."""
     import shlex
 
-    import hdril.eval.reproduce as reproduce
+    import hdril.reproduce as reproduce
 
     request = ReproduceRequest(
         "table_lift", "paper", tmp_path / "out", data_dir=tmp_path / "d", seed=3, workers=1,

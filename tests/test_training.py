@@ -1,4 +1,4 @@
-"""``hdril.lightning_cli.main``: every committed config, run directories, resume, errors, DDP."""
+"""``hdril.training.main``: every committed config, run directories, resume, errors, DDP."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from hdril.lightning_cli import main
 from hdril.models import variants as V
+from hdril.training import main
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 OVERLAYS = ("trainer", "scale")  # partial configs laid over a variant's
 CONFIGS = sorted(p for p in (ROOT / "conf").glob("*/*.yaml") if p.parent.name not in OVERLAYS)
 TINY = [
@@ -178,7 +178,7 @@ def test_two_process_ddp_fit(table_lift_train: Path, tmp_path: Path) -> None:
     env.pop("LOCAL_RANK", None)
     env.pop("HDRIL_RUN_DIR", None)
     script = Path(sys.executable).with_name("hdril")  # the console script users run
-    command = [str(script)] if script.is_file() else [sys.executable, "-m", "hdril.lightning_cli"]
+    command = [str(script)] if script.is_file() else [sys.executable, "-m", "hdril.training"]
     proc = subprocess.run(
         [*command, "fit", *args, *ddp],
         cwd=tmp_path,

@@ -262,7 +262,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from hdril.eval.reproduce import ReproduceRequest, Reproduction
+    from hdril.reproduce import ReproduceRequest, Reproduction
 
     out = Path(args.out) if args.out else Path("runs/reproduce") / f"{args.task}-{args.scale}"
     budgets = {}
@@ -291,8 +291,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 # -- report -----------------------------------------------------------------------------------
 def cmd_report(args: argparse.Namespace) -> int:
+    from hdril.eval.results import load_runs
     from hdril.report.dashboard import ReportOptions, write_report
-    from hdril.report.runs import load_runs
 
     runs = load_runs(args.runs, study=args.study)
     options = ReportOptions(
@@ -450,7 +450,7 @@ LIGHTNING_COMMANDS = ("fit", "validate", "test", "predict")
 
 def _run_lightning(argv: list[str]) -> int:
     try:
-        from hdril.lightning_cli import main as lightning_main
+        from hdril.training import main as lightning_main
     except ImportError as exc:
         raise HdrilError(f"training commands are unavailable: {exc}") from None
     return int(lightning_main(argv) or 0)

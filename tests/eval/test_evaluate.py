@@ -14,7 +14,7 @@ from hdril.data.datamodule import DemoDataModule
 from hdril.errors import HdrilError
 from hdril.eval.evaluate import EvaluationRequest, comparison_table, error_table, evaluate
 from hdril.eval.stats import Rate, wilson_interval
-from hdril.lightning_cli import main as lightning
+from hdril.training import main as lightning
 
 ROOT = Path(__file__).resolve().parents[2]
 

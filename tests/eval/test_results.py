@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hdril.errors import HdrilError
-from hdril.report.runs import (
+from hdril.eval.results import (
     display_names,
     find_eval_dirs,
     load_curves,

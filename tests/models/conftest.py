@@ -10,19 +10,6 @@ from tests.models.synthetic import write_synthetic
 
 
 @pytest.fixture(scope="session")
-def synthetic_peg(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A file shaped like peg-in-hole (4 entities = 28 features, 13 primitives x 10, 3 phases)."""
-    return write_synthetic(
-        tmp_path_factory.mktemp("synthetic") / "peg.h5",
-        objects=("table_1", "table_2"),
-        primitive_ticks=(10,) * 13,
-        primitive_phases=(0,) * 4 + (1,) * 4 + (2,) * 5,
-        phase_names=("table_1", "table_2", "connect"),
-        demos=6,
-    )
-
-
-@pytest.fixture(scope="session")
 def synthetic_short(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Table-lift-like layout (3 entities) but 3 primitives of 4 ticks: cheap to unroll."""
     return write_synthetic(

@@ -281,7 +281,7 @@ def test_models_do_not_import_the_simulator() -> None:
     import sys
 
     code = (
-        "import sys, hdril.lightning_cli, hdril.models.variants; "
+        "import sys, hdril.training, hdril.models.variants; "
         "bad = [m for m in sys.modules if m.startswith(('pybullet', 'hdril.sim'))]; "
         "assert not bad, bad"
     )

@@ -10,9 +10,9 @@ import torch.nn.functional as F
 
 from hdril.data.datamodule import DemoDataModule
 from hdril.errors import HdrilError
-from hdril.lightning_cli import main
 from hdril.models.loading import load_checkpoint
 from hdril.models.planner import Planner, boundary_ticks, format_confusion, history_window
+from hdril.training import main
 
 ROOT = Path(__file__).resolve().parents[2]
 

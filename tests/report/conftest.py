@@ -9,17 +9,11 @@ import numpy as np
 import pytest
 import torch
 
+from hdril.eval.results import load_runs
 from hdril.report.dashboard import Report, ReportOptions, write_report
-from hdril.report.runs import load_runs
 from tests.report.fabricate import fabricate_eval_dir, fabricate_study
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
-
-
-@pytest.fixture
-def study(tmp_path: Path) -> Path:
-    """Expert, GRU-GRU and HDR-IL evaluation dirs (with fake training runs) in one folder."""
-    return fabricate_study(tmp_path)
 
 
 @dataclass(frozen=True)
@@ -33,7 +27,7 @@ class TrainedRun:
 def trained_int(table_lift_train: Path, tmp_path_factory: pytest.TempPathFactory) -> TrainedRun:
     """A ResInt Multi model (graph attention) trained one tiny epoch on the real fixture."""
     from hdril.data.reader import DemoDataset
-    from hdril.lightning_cli import main
+    from hdril.training import main
 
     root = tmp_path_factory.mktemp("fit")
     before = torch.get_num_threads()

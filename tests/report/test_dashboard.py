@@ -10,8 +10,8 @@ import pytest
 
 from hdril.cli import main
 from hdril.errors import HdrilError
+from hdril.eval.results import load_runs
 from hdril.report.dashboard import ReportOptions, write_report
-from hdril.report.runs import load_runs
 from hdril.report.tables import comparison_tables
 from tests.report.conftest import BuiltReport
 from tests.report.fabricate import fabricate_eval_dir

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from hdril.eval.results import load_runs
 from hdril.report.dashboard import ReportOptions, write_report
-from hdril.report.runs import load_runs
 from tests.report.conftest import TrainedRun
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from hdril.report.runs import load_runs
+from hdril.eval.results import load_runs
 from hdril.report.wandb_log import log_to_wandb
 from tests.report.conftest import BuiltReport
 

@@ -16,12 +16,12 @@ from optuna.trial import TrialState
 
 from hdril.cli import main as hdril_main
 from hdril.errors import HdrilError
-from hdril.lightning_cli import main as fit_main
 from hdril.sweep import storage as storage_module
 from hdril.sweep import study as S
 from hdril.sweep.results import export_best, summarize
 from hdril.sweep.storage import open_storage
 from hdril.sweep.workers import SweepRequest, prepare, run_sweep
+from hdril.training import main as fit_main
 from tests.sweep.conftest import ROOT, TINY_TRIAL
 
 TOY = "tests.sweep.toy.Scored"

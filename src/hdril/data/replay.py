@@ -9,8 +9,8 @@ import numpy as np
 
 from hdril.data.generate import GeneratorSpec
 from hdril.data.reader import DemoDataset
+from hdril.sim.playback import playback_frames
 from hdril.sim.render import Camera
-from hdril.sim.replay import playback_frames
 
 
 def render_demo(

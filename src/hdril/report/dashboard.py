@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import Any
 
 from hdril.errors import HdrilError
+from hdril.eval.results import EvalRun, display_names, group_by_task
 from hdril.report import figures as F
 from hdril.report.attention import PAPER_THRESHOLD, AttentionMap, attention_figure
-from hdril.report.runs import EvalRun, display_names, group_by_task
 from hdril.report.tables import (
     ComparisonTable,
     comparison_tables,

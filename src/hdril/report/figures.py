@@ -15,7 +15,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from hdril.errors import HdrilError
-from hdril.report.runs import EvalRun, Projections, display_names
+from hdril.eval.results import EvalRun, Projections, display_names
 from hdril.report.tables import ComparisonTable, SuccessRow
 
 POSITION = ("x", "y", "z")

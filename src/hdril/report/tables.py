@@ -12,7 +12,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from hdril.report.runs import EvalRun, SuccessRate, display_names, group_by_task
+from hdril.eval.results import EvalRun, SuccessRate, display_names, group_by_task
 
 # Appendix Table 2 (table lift, by primitive) and Table 3 (peg-in-hole, by phase), in cm:
 # "name | mean std | mean std | ..." per row.

@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from hdril.errors import HdrilError
+from hdril.eval.results import EvalRun, display_names
 from hdril.report.dashboard import Report, slug
-from hdril.report.runs import EvalRun, display_names
 from hdril.report.tables import comparison_tables, success_rows
 
 PROJECT = "hdril"

@@ -1,6 +1,6 @@
 """One trial: a real ``hdril fit`` of the space's base config with the sampled values.
 
-The fit goes through :func:`hdril.lightning_cli.run_cli`, the same LightningCLI as ``hdril fit``
+The fit goes through :func:`hdril.training.run_cli`, the same LightningCLI as ``hdril fit``
 (run directory, config.yaml, metrics.csv, checkpoints), with two callbacks added:
 
 * :class:`TrialMonitor` records the validation metric each epoch, tags the trial with its run
@@ -153,7 +153,7 @@ class Objective:
         trial.set_user_attr(S.WORKER, self.worker)
         monitor = TrialMonitor(trial, self.space.metric, self.space.direction)
         pruning = PyTorchLightningPruningCallback(trial, monitor=self.space.metric)
-        from hdril.lightning_cli import run_cli
+        from hdril.training import run_cli
 
         try:
             run_cli(argv, callbacks=[monitor, pruning])

@@ -423,7 +423,7 @@ class _Parsed(Exception):
 
 def parse_fit_args(argv: list[str]) -> str | None:
     """Parse ``fit`` arguments with hdril's LightningCLI schema; the problem, or None if fine."""
-    from hdril.lightning_cli import HdrilCLI, cli_arguments
+    from hdril.training import HdrilCLI, cli_arguments
 
     class ParseOnly(HdrilCLI):
         def parse_arguments(self, parser: Any, args: Any) -> None:
