@@ -1,5 +1,5 @@
 # hdril.models.variants.GruGru on peg_in_hole — paper Table 1 (dynamics single): encoder lr 5.0e-5,
-# decoder lr 5.0e-5, hidden 1024, encoder FC 20, decoder FC 21, GAT 1 layer / 1 head.
+# decoder lr 5.0e-5, hidden 1024, encoder FC 20, decoder FC 21.
 # Run: hdril fit -c conf/peg_in_hole/gru_gru.yaml   (quick: add -c conf/trainer/quick.yaml)
 seed_everything: 0
 model:
@@ -10,8 +10,6 @@ model:
     decoder_fc_layers: 21
     encoder_lr: 5.0e-5
     decoder_lr: 5.0e-5
-    gat_layers: 1
-    gat_heads: 1
     # Fixes of the original's flaws (design §5); the original's setting is in brackets.
     kl_weight: 1.0e-3            # [0.0: no KL term]
     log_variance_as_std: false   # [true]

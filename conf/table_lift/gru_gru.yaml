@@ -1,5 +1,5 @@
 # hdril.models.variants.GruGru on table_lift — paper Table 1 (dynamics single): encoder lr 2.0e-4,
-# decoder lr 4.0e-5, hidden 512, encoder FC 18, decoder FC 19, GAT 1 layer / 1 head.
+# decoder lr 4.0e-5, hidden 512, encoder FC 18, decoder FC 19.
 # Run: hdril fit -c conf/table_lift/gru_gru.yaml   (quick: add -c conf/trainer/quick.yaml)
 seed_everything: 0
 model:
@@ -10,8 +10,6 @@ model:
     decoder_fc_layers: 19
     encoder_lr: 2.0e-4
     decoder_lr: 4.0e-5
-    gat_layers: 1
-    gat_heads: 1
     # Fixes of the original's flaws (design §5); the original's setting is in brackets.
     kl_weight: 1.0e-3            # [0.0: no KL term]
     log_variance_as_std: false   # [true]

@@ -1,5 +1,5 @@
 # hdril.models.variants.ODE on table_lift — paper Table 1 (dynamics single): encoder lr 2.0e-4,
-# decoder lr 4.0e-5, hidden 512, encoder FC 18, decoder FC 19, GAT 1 layer / 1 head.
+# decoder lr 4.0e-5, hidden 512, encoder FC 18, decoder FC 19.
 # Run: hdril fit -c conf/table_lift/ode.yaml   (quick: add -c conf/trainer/quick.yaml)
 seed_everything: 0
 model:
@@ -10,8 +10,6 @@ model:
     decoder_fc_layers: 19
     encoder_lr: 2.0e-4
     decoder_lr: 4.0e-5
-    gat_layers: 1
-    gat_heads: 1
     ode_solver: rk4              # or dopri5 / bosh3 / adaptive_heun (adaptive)
     ode_step_size: 0.5
     ode_rtol: 1.0e-3

@@ -287,3 +287,23 @@ def test_models_do_not_import_the_simulator() -> None:
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+@pytest.mark.parametrize("cls", [V.GruGru, V.Res, V.ODE, V.GruGruMulti, V.ResMulti])
+def test_graph_options_on_a_variant_without_graph_are_refused(
+    table_lift_train: Path, cls: type[DynamicsModel]
+) -> None:
+    dm = _data(table_lift_train, cls)
+    cls(data=dm.spec_dict, gat_layers=1, gat_heads=1, **TINY)  # the defaults load as before
+    with pytest.raises(HdrilError, match=r"no graph attention, so gat_heads=2 would have no"):
+        cls(data=dm.spec_dict, gat_heads=2, **TINY)
+
+
+def test_every_class_has_its_catalogue_name() -> None:
+    assert [cls.variant for cls in SINGLE] == ["gru_gru", "res", "int", "resint", "ode"]
+    assert [cls.variant for cls in MULTI] == [
+        "gru_gru_multi",
+        "res_multi",
+        "int_multi",
+        "resint_multi",
+    ]

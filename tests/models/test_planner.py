@@ -121,3 +121,10 @@ def test_planner_learns_the_sequence_on_a_tiny_dataset(
         accuracy = (model(windows).argmax(-1) == labels).float().mean().item()
     assert accuracy > 0.6, accuracy
     assert main(["test", *args, "--ckpt_path", "best"]) == 0
+
+
+def test_graph_options_without_the_graph_are_refused(spec: dict) -> None:
+    assert _planner(spec, use_graph=False).graph is None
+    with pytest.raises(HdrilError, match=r"Planner has no graph attention, so gat_layers=2"):
+        _planner(spec, use_graph=False, gat_layers=2)
+    assert Planner.variant == "planner"

@@ -1,2 +1,3 @@
 """Dynamics models: building blocks (graph, encoder, latent, decoder, ODE, metrics), the
-LightningModule base and the paper's variants. Nothing here imports the simulator."""
+LightningModule bases (``spec_module`` shared with the planner, ``base``), the paper's variants
+and the torch-free ``catalog`` of their names. Nothing here imports the simulator."""

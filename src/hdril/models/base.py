@@ -25,33 +25,25 @@ from __future__ import annotations
 
 from typing import Any, ClassVar, Literal
 
-import lightning as L
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.models.decoder import RecurrentDecoder
 from hdril.models.encoder import RecurrentEncoder
-from hdril.models.fc import FC_INITS, Activation, FcInit
+from hdril.models.fc import Activation, FcInit
 from hdril.models.graph import FeatureGraphAttention
 from hdril.models.latent import GaussianLatent
-from hdril.models.loading import CheckpointClassMixin
 from hdril.models.metrics import GroupedError, tick_error_cm
 from hdril.models.net import DynamicsNet, EncoderReads, NetOutput, Output
+from hdril.models.spec_module import SpecModule, allowed, require, spoken
 
-_ACTIVATIONS = ("relu", "tanh", "gelu", "elu", "leaky_relu", "none")
 LrSchedule = Literal["constant", "plateau", "cosine"]
 
 
-def _require(ok: bool, message: str) -> None:
-    if not ok:
-        raise HdrilError(message)
-
-
-class DynamicsModel(CheckpointClassMixin, L.LightningModule):
+class DynamicsModel(SpecModule):
     """Base of every dynamics model. Not a variant itself: configs pick a subclass.
 
     Args:
@@ -80,9 +72,10 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
             free-run in training as it does at test.
         encoder_reads: ``window`` (paper) or ``observed`` (see ``DynamicsNet``).
         encoder_step_weight: weight of the encoder's next-state loss; 0.0 is the original.
-        gat_layers: graph attention layers (Int variants only; paper: 1).
-        gat_heads: attention heads (Int variants only; paper: 1).
-        gat_channels: output channels per node and head (Int variants only).
+        gat_layers: graph attention layers (paper: 1). The ``gat_*`` options apply to Int
+            variants only; the others refuse values other than the defaults.
+        gat_heads: attention heads (paper: 1).
+        gat_channels: output channels per node and head.
         gat_node_embedding: learned node-identity size appended to node values (0: paper).
         gat_skip: also feed the raw state to the GRU next to the attention output.
         gat_on_state: also attend over the encoder's recurrent state after every step (Int
@@ -101,7 +94,7 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         lr_min: floor of the decayed learning rates.
     """
 
-    variant: ClassVar[str] = "dynamics"
+    variant: ClassVar[str] = "dynamics"  # a variant's own is its catalogue name
     uses_graph: ClassVar[bool] = False
     uses_residual: ClassVar[bool] = False
     per_primitive: ClassVar[bool] = False
@@ -140,73 +133,59 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
     ) -> None:
         super().__init__()
         name = type(self).__name__
-        _require(
-            lr_schedule in ("constant", "plateau", "cosine"),
-            f"{name}: lr_schedule must be constant, plateau or cosine, got {lr_schedule!r}",
+        require(
+            lr_schedule in allowed(LrSchedule),
+            f"{name}: lr_schedule must be {spoken(allowed(LrSchedule))}, got {lr_schedule!r}",
         )
-        _require(
-            output in ("absolute", "delta"),
-            f"{name}: output must be 'absolute' or 'delta', got {output!r}",
+        require(
+            output in allowed(Output),
+            f"{name}: output must be {spoken(allowed(Output), quote=True)}, got {output!r}",
         )
-        _require(
+        require(
             latent_init_std is None or 0 < latent_init_std < float(np.exp(logvar_bound / 2)),
             f"{name}: latent_init_std must be positive and below e^(logvar_bound / 2)",
         )
-        _require(0 < lr_factor < 1, f"{name}: lr_factor must be in (0, 1), got {lr_factor}")
-        _require(lr_patience >= 0 and lr_min >= 0, f"{name}: lr_patience, lr_min must be >= 0")
-        _require(
-            data is not None,
-            f"{name}: 'data' (the dataset layout) is missing; hdril fit links it from the "
-            "DataModule, by hand pass DemoDataModule(...).spec_dict",
+        require(0 < lr_factor < 1, f"{name}: lr_factor must be in (0, 1), got {lr_factor}")
+        require(lr_patience >= 0 and lr_min >= 0, f"{name}: lr_patience, lr_min must be >= 0")
+        self.check_sizes(
+            hidden_size=hidden_size,
+            gru_layers=gru_layers,
+            encoder_fc_layers=encoder_fc_layers,
+            decoder_fc_layers=decoder_fc_layers,
+            gat_layers=gat_layers,
+            gat_heads=gat_heads,
+            gat_channels=gat_channels,
         )
-        for arg, value in (
-            ("hidden_size", hidden_size),
-            ("gru_layers", gru_layers),
-            ("encoder_fc_layers", encoder_fc_layers),
-            ("decoder_fc_layers", decoder_fc_layers),
-            ("gat_layers", gat_layers),
-            ("gat_heads", gat_heads),
-            ("gat_channels", gat_channels),
+        self.check_learning_rates(encoder_lr=encoder_lr, decoder_lr=decoder_lr)
+        self.check_non_negative(
+            kl_weight=kl_weight,
+            encoder_step_weight=encoder_step_weight,
+            weight_decay=weight_decay,
+            gat_node_embedding=gat_node_embedding,
+        )
+        require(logvar_bound > 0, f"{name}: logvar_bound must be positive, got {logvar_bound}")
+        for arg, value, literal in (
+            ("fc_activation", fc_activation, Activation),
+            ("fc_init", fc_init, FcInit),
         ):
-            _require(
-                isinstance(value, int) and value >= 1, f"{name}: {arg} must be >= 1, got {value}"
+            require(
+                value in allowed(literal),
+                f"{name}: {arg} must be one of {list(allowed(literal))}, got {value!r}",
             )
-        for arg, value in (("encoder_lr", encoder_lr), ("decoder_lr", decoder_lr)):
-            _require(value > 0, f"{name}: {arg} must be positive, got {value}")
-        for arg, value in (
-            ("kl_weight", kl_weight),
-            ("encoder_step_weight", encoder_step_weight),
-            ("weight_decay", weight_decay),
-            ("gat_node_embedding", gat_node_embedding),
-        ):
-            _require(value >= 0, f"{name}: {arg} must be >= 0, got {value}")
-        _require(logvar_bound > 0, f"{name}: logvar_bound must be positive, got {logvar_bound}")
-        _require(
-            fc_activation in _ACTIVATIONS,
-            f"{name}: fc_activation must be one of {list(_ACTIVATIONS)}, got {fc_activation!r}",
+        require(
+            encoder_reads in allowed(EncoderReads),
+            f"{name}: encoder_reads must be {spoken(allowed(EncoderReads), quote=True)}, "
+            f"got {encoder_reads!r}",
         )
-        _require(
-            fc_init in FC_INITS,
-            f"{name}: fc_init must be one of {list(FC_INITS)}, got {fc_init!r}",
-        )
-        _require(
-            encoder_reads in ("window", "observed"),
-            f"{name}: encoder_reads must be 'window' or 'observed', got {encoder_reads!r}",
-        )
-        assert data is not None
-        self.spec = DataSpec.from_dict(data)
+        self.check_graph_options(self.uses_graph, DynamicsModel.__init__, locals())
+        self.setup_data(data)
         want = "primitive" if self.per_primitive else "demo"
-        _require(
+        require(
             self.spec.windows == want,
             f"{name} trains on {'per-primitive windows' if self.per_primitive else 'whole demos'}"
             f": set data.windows: {want} (got {self.spec.windows!r})",
         )
         self.save_hyperparameters()
-        f = self.spec.num_features
-        mean = torch.zeros(f) if self.spec.norm_mean is None else torch.tensor(self.spec.norm_mean)
-        std = torch.ones(f) if self.spec.norm_std is None else torch.tensor(self.spec.norm_std)
-        self.register_buffer("norm_mean", mean.float())
-        self.register_buffer("norm_std", std.float())
         self.position_indices = self.spec.position_indices()  # a list: no device sync per step
         self.nets = nn.ModuleList(
             [self.build_net() for _ in range(self.spec.num_primitives if self.per_primitive else 1)]
@@ -224,17 +203,7 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
 
     # -- building --------------------------------------------------------------------------
     def build_graph(self) -> FeatureGraphAttention | None:
-        if not self.uses_graph:
-            return None
-        hp = self.hparams
-        return FeatureGraphAttention(
-            self.spec.num_features,
-            layers=hp.gat_layers,
-            heads=hp.gat_heads,
-            channels=hp.gat_channels,
-            node_embedding=hp.gat_node_embedding,
-            skip=hp.gat_skip,
-        )
+        return self.graph_attention() if self.uses_graph else None
 
     def build_encoder(self) -> RecurrentEncoder:
         hp = self.hparams
@@ -280,13 +249,6 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
             encoder_reads=hp.encoder_reads,
             output=hp.get("output", "absolute"),
         )
-
-    # -- normalisation ---------------------------------------------------------------------
-    def normalize(self, states: Tensor) -> Tensor:
-        return (states - self.norm_mean) / self.norm_std
-
-    def denormalize(self, states: Tensor) -> Tensor:
-        return states * self.norm_std + self.norm_mean
 
     # -- losses ----------------------------------------------------------------------------
     def window_loss(self, net: DynamicsNet, window: Tensor, sample: bool) -> dict[str, Tensor]:
@@ -415,18 +377,8 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         return encoder, decoder
 
     def configure_optimizers(self) -> Any:
-        encoder, decoder = self.param_groups()
-        grouped = {id(p) for p in encoder + decoder}
-        missing = [n for n, p in self.named_parameters() if id(p) not in grouped]
-        assert not missing, f"parameters in no optimiser group: {missing}"
+        optimizer = self.two_group_adam(*self.param_groups())
         hp = self.hparams
-        optimizer = torch.optim.Adam(
-            [
-                {"params": encoder, "lr": hp.encoder_lr, "name": "encoder"},
-                {"params": decoder, "lr": hp.decoder_lr, "name": "decoder"},
-            ],
-            weight_decay=hp.weight_decay,
-        )
         if hp.lr_schedule == "plateau":
             scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
                 optimizer, factor=hp.lr_factor, patience=hp.lr_patience, min_lr=hp.lr_min

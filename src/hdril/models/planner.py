@@ -23,9 +23,8 @@ The original's flaws, each a named option defaulting to the fix:
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
-import lightning as L
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -33,8 +32,7 @@ from torch import Tensor, nn
 from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.models.fc import Activation, mlp
-from hdril.models.graph import FeatureGraphAttention
-from hdril.models.loading import CheckpointClassMixin
+from hdril.models.spec_module import SpecModule
 
 DONE = "done"
 
@@ -58,7 +56,7 @@ def history_window(trajectory: Tensor, end: int, history: int, observed: int) ->
     return window
 
 
-class Planner(CheckpointClassMixin, L.LightningModule):
+class Planner(SpecModule):
     """Predicts the next primitive (or "done") from a window of raw states.
 
     Args:
@@ -73,7 +71,8 @@ class Planner(CheckpointClassMixin, L.LightningModule):
         history: states the planner reads before each boundary (default: the longest primitive).
         state_noise: standard deviation of Gaussian noise added to the normalised input states
             in training, so the planner tolerates the dynamics models' prediction errors.
-        use_graph: graph attention over the feature nodes before the GRU (paper: yes).
+        use_graph: graph attention over the feature nodes before the GRU (paper: yes); without
+            it the ``gat_*`` options must stay at their defaults.
         gat_layers: attention layers (paper: 1).
         gat_heads: attention heads (paper: 1).
         gat_channels: channels per node and head.
@@ -82,8 +81,6 @@ class Planner(CheckpointClassMixin, L.LightningModule):
         softmax_before_loss: the original's flaw (see module docstring).
         first_state_only: the original's flaw (see module docstring).
     """
-
-    variant: ClassVar[str] = "planner"
 
     def __init__(
         self,
@@ -107,49 +104,29 @@ class Planner(CheckpointClassMixin, L.LightningModule):
         first_state_only: bool = False,
     ) -> None:
         super().__init__()
-        if data is None:
-            raise HdrilError(
-                "Planner: 'data' (the dataset layout) is missing; hdril fit links it from the "
-                "DataModule, by hand pass DemoDataModule(...).spec_dict"
-            )
-        for arg, value in (
-            ("hidden_size", hidden_size),
-            ("encoder_fc_layers", encoder_fc_layers),
-            ("decoder_fc_layers", decoder_fc_layers),
-            ("gat_layers", gat_layers),
-            ("gat_heads", gat_heads),
-            ("gat_channels", gat_channels),
-        ):
-            if not (isinstance(value, int) and value >= 1):
-                raise HdrilError(f"Planner: {arg} must be >= 1, got {value}")
-        for arg, value in (("encoder_lr", encoder_lr), ("decoder_lr", decoder_lr)):
-            if not value > 0:
-                raise HdrilError(f"Planner: {arg} must be positive, got {value}")
-        if weight_decay < 0 or state_noise < 0 or gat_node_embedding < 0:
-            raise HdrilError("Planner: weight_decay, state_noise, gat_node_embedding must be >= 0")
+        self.setup_data(data)
+        self.check_sizes(
+            hidden_size=hidden_size,
+            encoder_fc_layers=encoder_fc_layers,
+            decoder_fc_layers=decoder_fc_layers,
+            gat_layers=gat_layers,
+            gat_heads=gat_heads,
+            gat_channels=gat_channels,
+        )
+        self.check_learning_rates(encoder_lr=encoder_lr, decoder_lr=decoder_lr)
+        self.check_non_negative(
+            weight_decay=weight_decay,
+            state_noise=state_noise,
+            gat_node_embedding=gat_node_embedding,
+        )
         if history is not None and history < 1:
             raise HdrilError(f"Planner: history must be >= 1 state, got {history}")
-        self.spec = DataSpec.from_dict(data)
+        self.check_graph_options(use_graph, Planner.__init__, locals())
         self.history = int(history or max(self.spec.primitive_ticks))
         self.save_hyperparameters()
         f = self.spec.num_features
-        mean = torch.zeros(f) if self.spec.norm_mean is None else torch.tensor(self.spec.norm_mean)
-        std = torch.ones(f) if self.spec.norm_std is None else torch.tensor(self.spec.norm_std)
-        self.register_buffer("norm_mean", mean.float())
-        self.register_buffer("norm_std", std.float())
         self.labels = [*self.spec.primitive_names, DONE]
-        self.graph = (
-            FeatureGraphAttention(
-                f,
-                layers=gat_layers,
-                heads=gat_heads,
-                channels=gat_channels,
-                node_embedding=gat_node_embedding,
-                skip=gat_skip,
-            )
-            if use_graph
-            else None
-        )
+        self.graph = self.graph_attention() if use_graph else None
         gru_in = self.graph.out_dim if self.graph is not None else f
         self.encoder_gru = nn.GRU(gru_in, hidden_size, batch_first=True)
         self.encoder_fc = mlp(
@@ -173,9 +150,6 @@ class Planner(CheckpointClassMixin, L.LightningModule):
         latent = self.encoder_fc(h[-1])
         out, _ = self.decoder_gru(window[:, -1:], latent.unsqueeze(0))
         return self.decoder_fc(out[:, 0])
-
-    def normalize(self, states: Tensor) -> Tensor:
-        return (states - self.norm_mean) / self.norm_std
 
     @torch.no_grad()
     def predict_next(self, trajectory: Tensor, end: int) -> Tensor:
@@ -256,14 +230,7 @@ class Planner(CheckpointClassMixin, L.LightningModule):
         if self.graph is not None:
             encoder += list(self.graph.parameters())
         decoder = [*self.decoder_gru.parameters(), *self.decoder_fc.parameters()]
-        hp = self.hparams
-        return torch.optim.Adam(
-            [
-                {"params": encoder, "lr": hp.encoder_lr, "name": "encoder"},
-                {"params": decoder, "lr": hp.decoder_lr, "name": "decoder"},
-            ],
-            weight_decay=hp.weight_decay,
-        )
+        return self.two_group_adam(encoder, decoder)
 
 
 def format_confusion(labels: list[str], matrix: list[list[int]]) -> str:

@@ -1,8 +1,9 @@
 """The dynamics-model variants of the paper's Table 2, plus the ODE decoder.
 
 Adding a variant: a small module with a ``DynamicsModel`` subclass (class attributes, or an
-``__init__(self, new_option: T = ..., **kwargs)`` that forwards to ``super().__init__``) and a
-YAML under ``conf/<task>/`` whose ``model.class_path`` names it.
+``__init__(self, new_option: T = ..., **kwargs)`` that forwards to ``super().__init__``), its
+``Entry`` line in ``hdril.models.catalog`` (name, label, family, class path) and a YAML
+``conf/<task>/<name>.yaml`` whose ``model.class_path`` names it.
 """
 
 from hdril.models.variants.multi import GruGruMulti, IntMulti, ResIntMulti, ResMulti

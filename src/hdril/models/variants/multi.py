@@ -6,18 +6,15 @@ from hdril.models.base import DynamicsModel
 
 
 class GruGruMulti(DynamicsModel):
-    variant = "gru_gru_multi"
     per_primitive = True
 
 
 class ResMulti(DynamicsModel):
-    variant = "res_multi"
     per_primitive = True
     uses_residual = True
 
 
 class IntMulti(DynamicsModel):
-    variant = "int_multi"
     per_primitive = True
     uses_graph = True
 
@@ -25,7 +22,6 @@ class IntMulti(DynamicsModel):
 class ResIntMulti(DynamicsModel):
     """HDR-IL's dynamics: one ResInt model per primitive."""
 
-    variant = "resint_multi"
     per_primitive = True
     uses_graph = True
     uses_residual = True

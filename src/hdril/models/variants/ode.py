@@ -23,8 +23,6 @@ class ODE(DynamicsModel):
         ode_field_layers: Linear layers of the vector field.
     """
 
-    variant = "ode"
-
     def __init__(
         self,
         ode_solver: Solver = "rk4",

@@ -8,26 +8,21 @@ from hdril.models.base import DynamicsModel
 class GruGru(DynamicsModel):
     """GRU encoder, Gaussian latent, GRU decoder (the paper's baseline)."""
 
-    variant = "gru_gru"
-
 
 class Res(DynamicsModel):
     """GRU-GRU with the object's features concatenated to the encoder's final hidden state."""
 
-    variant = "res"
     uses_residual = True
 
 
 class Int(DynamicsModel):
     """GRU-GRU with graph attention over the state's features inside the encoder."""
 
-    variant = "int"
     uses_graph = True
 
 
 class ResInt(DynamicsModel):
     """Graph attention and the Res skip: the HDR-IL dynamics model."""
 
-    variant = "resint"
     uses_graph = True
     uses_residual = True

@@ -1,0 +1,119 @@
+"""Every row a comparison can hold, named once: the variants, the planner, HDR-IL, the expert.
+
+A variant's name is its config's file name (``conf/<task>/<name>.yaml``), its run directory's
+folder and the ``variant`` of its evaluations; its label is its row in tables. Training, the CLI,
+evaluation, ``hdril reproduce`` and the reports all read both from here, so a new row is one
+``Entry`` line. Torch-free: reports and the CLI read it without importing the models.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, get_args
+
+Family = Literal["single", "multi", "baseline", "planner", "combined", "reference"]
+FAMILIES: tuple[str, ...] = get_args(Family)
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One row: ``class_path`` is what configs and checkpoints name (None for rows that are
+    not one trained model); ``paper`` marks the rows of the paper's Table 2, ``made_of`` the
+    models a combined row evaluates together."""
+
+    name: str
+    label: str
+    family: Family
+    class_path: str | None = None
+    paper: bool = False
+    made_of: tuple[str, ...] = ()
+
+    @property
+    def trainable(self) -> bool:
+        """A dynamics model (or baseline) with a config of its own that ``hdril fit`` trains."""
+        return self.class_path is not None and self.family in ("single", "multi", "baseline")
+
+
+_V = "hdril.models.variants"
+
+# In the paper's order (appendix Table 2; Table 3 holds GRU-GRU, ResInt and HDR-IL of these).
+CATALOG: tuple[Entry, ...] = (
+    Entry("gru_gru", "GRU-GRU", "single", f"{_V}.GruGru", paper=True),
+    Entry("res", "Res", "single", f"{_V}.Res", paper=True),
+    Entry("int", "Int", "single", f"{_V}.Int", paper=True),
+    Entry("resint", "ResInt", "single", f"{_V}.ResInt", paper=True),
+    Entry("gru_gru_multi", "GRU-GRU Multi", "multi", f"{_V}.GruGruMulti", paper=True),
+    Entry("res_multi", "Res Multi", "multi", f"{_V}.ResMulti", paper=True),
+    Entry("int_multi", "Int Multi", "multi", f"{_V}.IntMulti", paper=True),
+    Entry("resint_multi", "ResInt Multi", "multi", f"{_V}.ResIntMulti", paper=True),
+    Entry("hdr_il", "HDR-IL", "combined", paper=True, made_of=("resint_multi", "planner")),
+    Entry("ode", "ODE", "single", f"{_V}.ODE"),
+    Entry("planner", "planner", "planner", "hdril.models.planner.Planner"),
+    Entry("expert", "expert", "reference"),
+)
+
+_BY_NAME = {entry.name: entry for entry in CATALOG}
+PLANNER = "planner"
+EXPERT = "expert"
+HDR_IL = "hdr_il"
+# The trained rows of Table 2, in its order: what ``hdril reproduce`` trains by default.
+TABLE_2: tuple[str, ...] = tuple(e.name for e in CATALOG if e.paper and e.trainable)
+
+
+def entry(name: str) -> Entry | None:
+    return _BY_NAME.get(name)
+
+
+def names(family: str | None = None) -> tuple[str, ...]:
+    """Every name, or those of one family, in catalogue order."""
+    return tuple(e.name for e in CATALOG if family is None or e.family == family)
+
+
+def trainable_names() -> tuple[str, ...]:
+    return tuple(e.name for e in CATALOG if e.trainable)
+
+
+def label(name: str) -> str:
+    """The row name of ``name``; an unknown name (a user's own variant) is its own label."""
+    found = _BY_NAME.get(name)
+    return found.label if found is not None else name
+
+
+def is_reference(name: str) -> bool:
+    """The scripted expert and anything like it: shown for reference, never "best"."""
+    found = _BY_NAME.get(name)
+    return found is not None and found.family == "reference"
+
+
+def combined_label(parts: tuple[str, ...]) -> str | None:
+    """The label of the combined row evaluating exactly ``parts`` (HDR-IL), if there is one."""
+    for e in CATALOG:
+        if e.family == "combined" and e.made_of == parts:
+            return e.label
+    return None
+
+
+def name_of_class(cls: type) -> str:
+    """The catalogue name of a model class, found by its class path.
+
+    A class matches an entry when their class names agree and the class's module lies inside the
+    entry's module (``hdril.models.variants.multi.ResIntMulti`` is ``hdril.models.variants.
+    ResIntMulti``). A class of no entry (a model of the user's own) is named after itself.
+    """
+    module = cls.__module__
+    for e in CATALOG:
+        if e.class_path is None:
+            continue
+        entry_module, _, entry_class = e.class_path.rpartition(".")
+        if cls.__qualname__ == entry_class and (
+            module == entry_module or module.startswith(entry_module + ".")
+        ):
+            return e.name
+    return cls.__name__.lower()
+
+
+def variant_of(model: object) -> str:
+    """The variant name of a model or model class: its ``variant`` attribute, else by class."""
+    cls = model if isinstance(model, type) else type(model)
+    declared = getattr(cls, "variant", None)
+    return declared if isinstance(declared, str) and declared else name_of_class(cls)

@@ -1,0 +1,167 @@
+"""What every model trained on the demo DataModule shares: the dynamics models and the planner.
+
+Both take the data's layout as ``data`` (linked in by ``hdril fit``, saved in the checkpoint so
+a model predicts without the data file), carry the normalisation statistics as buffers, check the
+sizes, rates and options they are given the same way, are known by their catalogue name, and
+train with Adam over two parameter groups (encoder and decoder, each with its own learning rate,
+as in the paper's Table 1). Graph-attention options are one group: a model without a graph
+refuses them instead of silently ignoring them.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, ClassVar, get_args
+
+import lightning as L
+import torch
+from torch import Tensor, nn
+
+from hdril.data.spec import DataSpec
+from hdril.errors import HdrilError
+from hdril.models.catalog import name_of_class
+from hdril.models.graph import FeatureGraphAttention
+from hdril.models.loading import CheckpointClassMixin
+
+# The graph-attention options of the models' ``__init__`` (see ``FeatureGraphAttention``).
+GRAPH_OPTIONS = (
+    "gat_layers",
+    "gat_heads",
+    "gat_channels",
+    "gat_node_embedding",
+    "gat_skip",
+    "gat_on_state",
+)
+
+
+def require(ok: bool, message: str) -> None:
+    if not ok:
+        raise HdrilError(message)
+
+
+def allowed(literal: Any) -> tuple[str, ...]:
+    """The values of a ``Literal`` type: the one list a check and its message read."""
+    return tuple(str(v) for v in get_args(literal))
+
+
+def spoken(values: Sequence[str], quote: bool = False) -> str:
+    """``a, b or c`` (quoted with ``quote``): the alternatives of an error message."""
+    words = [repr(v) if quote else str(v) for v in values]
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " or " + words[-1]
+
+
+def graph_options_unused(init: Callable[..., Any], values: Mapping[str, Any]) -> list[str]:
+    """``name=value`` of each graph option in ``values`` that differs from ``init``'s default.
+
+    A model without a graph attention layer is handed these only by mistake (a config copied
+    from an Int variant); checkpoints and configs at the defaults load as before.
+    """
+    defaults = inspect.signature(init).parameters
+    return [
+        f"{name}={values[name]!r}"
+        for name in GRAPH_OPTIONS
+        if name in values and name in defaults and values[name] != defaults[name].default
+    ]
+
+
+class SpecModule(CheckpointClassMixin, L.LightningModule):
+    """Base of the LightningModules trained on the demo DataModule.
+
+    A subclass calls :meth:`setup_data` in its ``__init__`` and :meth:`two_group_adam` in
+    ``configure_optimizers``. Its ``variant`` is its catalogue name unless the class sets one.
+    """
+
+    variant: ClassVar[str] = "model"
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "variant" not in cls.__dict__:
+            cls.variant = name_of_class(cls)
+
+    # -- checks ----------------------------------------------------------------------------
+    def check_sizes(self, **values: Any) -> None:
+        """Layer counts and widths: whole numbers of at least 1."""
+        name = type(self).__name__
+        for arg, value in values.items():
+            require(
+                isinstance(value, int) and not isinstance(value, bool) and value >= 1,
+                f"{name}: {arg} must be >= 1, got {value}",
+            )
+
+    def check_learning_rates(self, **values: float) -> None:
+        name = type(self).__name__
+        for arg, value in values.items():
+            require(value > 0, f"{name}: {arg} must be positive, got {value}")
+
+    def check_non_negative(self, **values: float) -> None:
+        name = type(self).__name__
+        for arg, value in values.items():
+            require(value >= 0, f"{name}: {arg} must be >= 0, got {value}")
+
+    def check_graph_options(
+        self, has_graph: bool, init: Callable[..., Any], values: Mapping[str, Any]
+    ) -> None:
+        """Refuse graph options (``init``'s defaults aside) that a model without graph
+        attention would ignore."""
+        if has_graph:
+            return
+        unused = graph_options_unused(init, values)
+        name = type(self).__name__
+        require(
+            not unused,
+            f"{name} has no graph attention, so {', '.join(unused)} would have no effect; "
+            "remove the gat_* options (or pick an Int / ResInt variant)",
+        )
+
+    def graph_attention(self) -> FeatureGraphAttention:
+        """Graph attention over the state's feature nodes, as the ``gat_*`` options say."""
+        hp = self.hparams
+        return FeatureGraphAttention(
+            self.spec.num_features,
+            layers=hp.gat_layers,
+            heads=hp.gat_heads,
+            channels=hp.gat_channels,
+            node_embedding=hp.gat_node_embedding,
+            skip=hp.gat_skip,
+        )
+
+    # -- data and normalisation ------------------------------------------------------------
+    def setup_data(self, data: dict[str, Any] | None) -> DataSpec:
+        """The data's layout from ``data``, and its normalisation statistics as buffers."""
+        require(
+            data is not None,
+            f"{type(self).__name__}: 'data' (the dataset layout) is missing; hdril fit links it "
+            "from the DataModule, by hand pass DemoDataModule(...).spec_dict",
+        )
+        assert data is not None
+        self.spec = DataSpec.from_dict(data)
+        f = self.spec.num_features
+        mean = torch.zeros(f) if self.spec.norm_mean is None else torch.tensor(self.spec.norm_mean)
+        std = torch.ones(f) if self.spec.norm_std is None else torch.tensor(self.spec.norm_std)
+        self.register_buffer("norm_mean", mean.float())
+        self.register_buffer("norm_std", std.float())
+        return self.spec
+
+    def normalize(self, states: Tensor) -> Tensor:
+        return (states - self.norm_mean) / self.norm_std
+
+    def denormalize(self, states: Tensor) -> Tensor:
+        return states * self.norm_std + self.norm_mean
+
+    # -- optimisation ----------------------------------------------------------------------
+    def two_group_adam(
+        self, encoder: list[nn.Parameter], decoder: list[nn.Parameter]
+    ) -> torch.optim.Adam:
+        """Adam with the encoder and decoder learning rates; every parameter in one group."""
+        grouped = {id(p) for p in encoder + decoder}
+        missing = [n for n, p in self.named_parameters() if id(p) not in grouped]
+        assert not missing, f"parameters in no optimiser group: {missing}"
+        hp = self.hparams
+        return torch.optim.Adam(
+            [
+                {"params": encoder, "lr": hp.encoder_lr, "name": "encoder"},
+                {"params": decoder, "lr": hp.decoder_lr, "name": "decoder"},
+            ],
+            weight_decay=hp.weight_decay,
+        )
