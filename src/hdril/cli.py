@@ -231,14 +231,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
     elif ckpt is not None:
-        from hdril.models.loading import run_of
+        from hdril.run_dirs import evaluation_dir, run_of
 
-        run = run_of(ckpt)
-        name, n = "evaluation", 1
-        while (run / name).exists():
-            n += 1
-            name = f"evaluation-{n}"
-        out = run / name
+        out = evaluation_dir(run_of(ckpt))
     else:
         raise HdrilError("--expert needs --out (there is no run directory to write into)")
     request = EvaluationRequest(

@@ -1,8 +1,10 @@
-"""``hdril fit / validate / test / predict``: LightningCLI over the dataset DataModule and the
-dynamics models, with run directories, resumption and loggers set up the same way every time.
+"""Training runs: ``hdril fit / validate / test / predict``, LightningCLI over the dataset
+DataModule and the models, with run directories, resumption and loggers set up the same way
+every time.
 
 A run directory is ``<run_root>/<task>/<variant>/<run_name>`` (``run_name`` defaults to
-``seed<seed>``, suffixed ``-2``, ``-3``... when that is taken). ``fit`` writes there the resolved
+``seed<seed>``, suffixed ``-2``, ``-3``... when that is taken; the layout is
+``hdril.run_dirs``'s). ``fit`` writes there the resolved
 ``config.yaml``, ``checkpoints/best.ckpt`` and ``checkpoints/last.ckpt``, ``hparams.yaml`` and
 ``metrics.csv`` (plus TensorBoard events or an offline wandb run with ``--log_to``).
 ``--ckpt_path last`` (or ``best``) finds that run's checkpoint again; ``fit --ckpt_path last``
@@ -29,9 +31,10 @@ from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.loggers import CSVLogger, Logger, TensorBoardLogger
 from lightning.pytorch.utilities.rank_zero import rank_zero_info, rank_zero_warn
 
+from hdril import run_dirs
 from hdril.data.datamodule import DemoDataModule
 from hdril.errors import HdrilError
-from hdril.models.loading import run_of
+from hdril.models.catalog import variant_of
 
 LogTo = Literal["csv", "tensorboard", "wandb"]
 _RUN_DIR_ENV = "HDRIL_RUN_DIR"
@@ -49,35 +52,12 @@ def _launched_externally() -> bool:
 
 
 def _free_dir(base: Path, name: str) -> Path:
-    """``base/name``, or ``base/name-2``, ``-3``... : the first one that is absent or empty.
+    """The first free ``base/name[-N]`` (see ``run_dirs.free_dir``).
 
     Processes started together by an external launcher would race for the suffix, so there every
     process takes ``base/name`` as it is (pass ``--run_name`` to keep runs apart).
     """
-    if _launched_externally():
-        return base / name
-    candidate, n = base / name, 1
-    while candidate.exists() and any(candidate.iterdir()):
-        n += 1
-        candidate = base / f"{name}-{n}"
-    return candidate
-
-
-def _runs_named(base: Path, name: str) -> list[Path]:
-    runs = [base / name, *sorted(base.glob(f"{name}-*"))]
-    return [r for r in runs if r.is_dir()]
-
-
-def _find_checkpoint(base: Path, name: str, which: str) -> Path:
-    """Newest ``last.ckpt`` / ``best*.ckpt`` among the runs called ``name`` under ``base``."""
-    pattern = "last*.ckpt" if which == "last" else "best*.ckpt"
-    found = [p for run in _runs_named(base, name) for p in (run / "checkpoints").glob(pattern)]
-    if not found:
-        raise HdrilError(
-            f"--ckpt_path {which}: no {pattern} under {base}/{name}[-N]/checkpoints; "
-            "train first, or pass a checkpoint file"
-        )
-    return max(found, key=lambda p: p.stat().st_mtime)
+    return base / name if _launched_externally() else run_dirs.free_dir(base, name)
 
 
 def _find_hdril_error(exc: BaseException) -> HdrilError | None:
@@ -172,13 +152,12 @@ class HdrilCLI(LightningCLI):
         subcommand = self.subcommand
         ckpt = cfg.get("ckpt_path")
         task = self.datamodule.meta.task
-        variant = getattr(type(self.model), "variant", type(self.model).__name__.lower())
-        base = Path(cfg.run_root) / task / variant
-        name = cfg.run_name or f"seed{cfg.seed_everything}"
+        base = run_dirs.variant_root(cfg.run_root, task, variant_of(self.model))
+        name = cfg.run_name or run_dirs.seed_name(cfg.seed_everything)
         ckpt_path: Path | None = None
         if ckpt in ("last", "best"):
             try:
-                ckpt_path = _find_checkpoint(base, name, ckpt)
+                ckpt_path = run_dirs.find_checkpoint(base, name, ckpt)
             except HdrilError:
                 if not (ckpt == "last" and subcommand == "fit"):
                     raise
@@ -190,13 +169,8 @@ class HdrilCLI(LightningCLI):
                 raise HdrilError(f"--ckpt_path {ckpt}: no such checkpoint file")
         if subcommand == "fit":
             if ckpt_path is not None:
-                run_dir = run_of(ckpt_path)
-            elif (
-                cfg.run_name
-                and not _launched_externally()
-                and (base / name).exists()
-                and any((base / name).iterdir())
-            ):
+                run_dir = run_dirs.run_of(ckpt_path)
+            elif cfg.run_name and not _launched_externally() and run_dirs.is_taken(base / name):
                 raise HdrilError(
                     f"run directory {base / name} exists: resume with --ckpt_path last, "
                     "or choose another --run_name"
@@ -204,12 +178,12 @@ class HdrilCLI(LightningCLI):
             else:
                 run_dir = _free_dir(base, name)
             return run_dir, ckpt_path
-        owner = run_of(ckpt_path) if ckpt_path is not None else base / name
+        owner = run_dirs.run_of(ckpt_path) if ckpt_path is not None else base / name
         return _free_dir(owner, subcommand), ckpt_path
 
     def _loggers(self, cfg: Any, log_dir: Path) -> list[Logger]:
         task = self.datamodule.meta.task
-        variant = getattr(type(self.model), "variant", type(self.model).__name__.lower())
+        variant = variant_of(self.model)
         loggers: list[Logger] = []
         for kind in dict.fromkeys(cfg.log_to):
             if kind == "csv":
@@ -227,7 +201,7 @@ class HdrilCLI(LightningCLI):
                         project="hdril",
                         group=task,
                         name=f"{task}/{variant}/{log_dir.name}",
-                        tags=[task, variant, f"seed{cfg.seed_everything}"],
+                        tags=[task, variant, run_dirs.seed_name(cfg.seed_everything)],
                         save_dir=str(log_dir),
                         offline=os.environ["WANDB_MODE"] == "offline",
                     )
@@ -245,10 +219,7 @@ class HdrilCLI(LightningCLI):
             os.environ[_RUN_DIR_ENV] = str(run_dir)
             os.environ[_CKPT_ENV] = str(ckpt_path or "")
             if self.subcommand == "fit" and ckpt_path is not None:
-                metrics = run_dir / "metrics.csv"
-                if metrics.is_file():  # CSVLogger would delete it
-                    n = len(list(run_dir.glob("metrics.part*.csv"))) + 1
-                    metrics.rename(run_dir / f"metrics.part{n}.csv")
+                run_dirs.set_aside_metrics(run_dir)
         run_dir.mkdir(parents=True, exist_ok=True)
         if ckpt_path is not None:
             self.config_init[self.subcommand]["ckpt_path"] = str(ckpt_path)
@@ -257,7 +228,7 @@ class HdrilCLI(LightningCLI):
         checkpoint = self.config_init[self.subcommand].get("checkpoint")
         if isinstance(checkpoint, ModelCheckpoint) and checkpoint.dirpath is None:
             checkpoint.dirpath = str(
-                (run_dir if self.subcommand == "fit" else run_dir.parent) / "checkpoints"
+                (run_dir if self.subcommand == "fit" else run_dir.parent) / run_dirs.CHECKPOINTS
             )
         if cfg.trainer.get("logger") is None:
             kwargs["logger"] = self._loggers(cfg, run_dir)

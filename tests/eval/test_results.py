@@ -13,7 +13,6 @@ from hdril.errors import HdrilError
 from hdril.eval.results import (
     display_names,
     find_eval_dirs,
-    load_curves,
     load_projections,
     load_run,
     load_runs,
@@ -77,15 +76,6 @@ def test_paths_outside_are_taken_as_given(tmp_path: Path) -> None:
     run = load_run(d)
     assert run.train_run == train and run.train_seed == 7
     assert run.checkpoint == d / "no.ckpt"  # relative, not found anywhere: inside the dir
-
-
-def test_resumed_metrics_parts_are_read_first(tmp_path: Path) -> None:
-    run = write_train_run(tmp_path / "r", ["grasp"], epochs=2)
-    (run / "metrics.part1.csv").write_text("epoch,step,train/loss\n0,1,9.0\n")
-    curves = load_curves(run)
-    assert curves.get("train/loss").value[0] == 9.0
-    with pytest.raises(HdrilError, match=r"no metrics\.csv"):
-        load_curves(tmp_path)
 
 
 def test_wilson_interval() -> None:

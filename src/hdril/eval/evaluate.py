@@ -38,9 +38,10 @@ from hdril.eval.closed_loop import ReplanJob, replan_many
 from hdril.eval.projection import Projection, Projector, planner_accuracy
 from hdril.eval.stats import Rate
 from hdril.models.base import DynamicsModel
-from hdril.models.loading import load_checkpoint, run_of
+from hdril.models.loading import load_checkpoint
 from hdril.models.metrics import grouped_error, tick_error_cm
 from hdril.models.planner import Planner
+from hdril.run_dirs import run_of
 
 SCHEMA = 1
 EXPERT = "expert"

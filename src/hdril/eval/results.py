@@ -10,9 +10,7 @@ surfacing later as a KeyError inside a plot.
 
 from __future__ import annotations
 
-import csv
 import json
-import math
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -23,6 +21,7 @@ import numpy as np
 
 from hdril.errors import HdrilError
 from hdril.eval.stats import wilson_interval
+from hdril.run_dirs import Curves, has_curves, load_curves, train_seed
 
 SCHEMA = 1
 EVALUATION_FILE = "evaluation.json"
@@ -125,30 +124,6 @@ class Projections:
                 out.append((start, t, name))
                 start = t
         return out
-
-
-@dataclass(frozen=True)
-class Series:
-    """One logged metric: the steps and epochs it was logged at and its values."""
-
-    step: np.ndarray
-    epoch: np.ndarray
-    value: np.ndarray
-
-
-@dataclass(frozen=True)
-class Curves:
-    """The metrics of a training run's ``metrics.csv`` (and of earlier parts, when resumed)."""
-
-    path: Path
-    series: Mapping[str, Series]
-
-    @property
-    def names(self) -> list[str]:
-        return sorted(self.series)
-
-    def get(self, name: str) -> Series | None:
-        return self.series.get(name)
 
 
 @dataclass
@@ -357,71 +332,6 @@ def load_projections(path: str | Path) -> Projections:
     )
 
 
-# -- training curves ----------------------------------------------------------------------------
-def _float(text: str | None) -> float:
-    if text is None or text == "":
-        return math.nan
-    try:
-        return float(text)
-    except ValueError:
-        return math.nan
-
-
-def load_curves(run_dir: str | Path) -> Curves:
-    """Every column of a training run's CSVLogger output, NaN rows dropped per column.
-
-    Lightning writes train and val metrics on separate, interleaved rows; a resumed ``fit``
-    keeps the earlier file as ``metrics.partN.csv``, read first so the curve is whole.
-    """
-    run_dir = Path(run_dir)
-    main = run_dir / "metrics.csv"
-    if not main.is_file():
-        raise HdrilError(f"{run_dir}: no metrics.csv (is it a training run directory?)")
-    parts = sorted(
-        run_dir.glob("metrics.part*.csv"),
-        key=lambda p: int("".join(c for c in p.stem if c.isdigit()) or 0),
-    )
-    columns: dict[str, list[tuple[float, float, float]]] = {}
-    for path in [*parts, main]:
-        with path.open(newline="") as handle:
-            reader = csv.DictReader(handle)
-            if not reader.fieldnames or "step" not in reader.fieldnames:
-                raise HdrilError(f"{path}: not a Lightning metrics.csv (no 'step' column)")
-            for row in reader:
-                step, epoch = _float(row.get("step")), _float(row.get("epoch"))
-                for name, text in row.items():
-                    if name in ("step", "epoch") or name is None:
-                        continue
-                    value = _float(text)
-                    if not math.isnan(value):
-                        columns.setdefault(name, []).append((step, epoch, value))
-    series = {
-        name: Series(
-            step=np.array([r[0] for r in rows]),
-            epoch=np.array([r[1] for r in rows]),
-            value=np.array([r[2] for r in rows]),
-        )
-        for name, rows in columns.items()
-    }
-    return Curves(main, series)
-
-
-def _train_seed(run_dir: Path | None) -> int | None:
-    if run_dir is None:
-        return None
-    config = run_dir / "config.yaml"
-    if not config.is_file():
-        return None
-    import yaml
-
-    try:
-        data = yaml.safe_load(config.read_text()) or {}
-    except yaml.YAMLError:
-        return None
-    seed = data.get("seed_everything") if isinstance(data, dict) else None
-    return int(seed) if isinstance(seed, int) and not isinstance(seed, bool) else None
-
-
 # -- evaluation directories ---------------------------------------------------------------------
 def load_run(path: str | Path, study: str | None = None) -> EvalRun:
     """Load one evaluation directory (``evaluation.json`` + optional projections and curves)."""
@@ -477,13 +387,13 @@ def load_run(path: str | Path, study: str | None = None) -> EvalRun:
         created=str(data.get("created") or ""),
         wall_s=_number(data.get("wall_s"), where, "wall_s", allow_none=True),
         study=study or path.parent.name or "runs",
-        train_seed=_train_seed(train_run),
+        train_seed=train_seed(train_run),
         raw=data,
     )
     projections = path / PROJECTIONS_FILE
     if projections.exists():
         run.projections = load_projections(projections)
-    if train_run is not None and (train_run / "metrics.csv").is_file():
+    if train_run is not None and has_curves(train_run):
         run.curves = load_curves(train_run)
     return run
 

@@ -16,6 +16,7 @@ import lightning as L
 import torch
 
 from hdril.errors import HdrilError
+from hdril.run_dirs import config_class_path, run_of
 
 CLASS_KEY = "hdril_class"
 
@@ -26,23 +27,6 @@ class CheckpointClassMixin:
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         cls = type(self)
         checkpoint[CLASS_KEY] = f"{cls.__module__}.{cls.__qualname__}"
-
-
-def run_of(checkpoint: str | Path) -> Path:
-    """The run directory a checkpoint belongs to (``<run>/checkpoints/x.ckpt`` -> ``<run>``)."""
-    path = Path(checkpoint)
-    return path.parent.parent if path.parent.name == "checkpoints" else path.parent
-
-
-def _class_from_config(path: Path) -> str | None:
-    config = run_of(path) / "config.yaml"
-    if not config.is_file():
-        return None
-    import yaml
-
-    data = yaml.safe_load(config.read_text()) or {}
-    model = data.get("model") or {}
-    return model.get("class_path") if isinstance(model, dict) else None
 
 
 def _import(class_path: str) -> type[L.LightningModule]:
@@ -68,7 +52,7 @@ def checkpoint_class(path: str | Path) -> type[L.LightningModule]:
         why = f"{type(exc).__name__}: {exc}"
         raise HdrilError(f"{path}: not a readable checkpoint ({why})") from None
     class_path = ckpt.get(CLASS_KEY) if isinstance(ckpt, dict) else None
-    class_path = class_path or _class_from_config(path)
+    class_path = class_path or config_class_path(run_of(path))
     if not class_path:
         raise HdrilError(
             f"{path}: the checkpoint does not say which model wrote it and no config.yaml "

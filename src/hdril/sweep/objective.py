@@ -33,6 +33,8 @@ from lightning.pytorch.utilities.exceptions import SIGTERMException
 from optuna_integration import PyTorchLightningPruningCallback
 
 from hdril.errors import HdrilError
+from hdril.models.catalog import variant_of
+from hdril.run_dirs import trial_name
 from hdril.sweep import study as S
 from hdril.sweep.space import SearchSpace, config_args, override_args
 
@@ -79,7 +81,7 @@ class TrialMonitor(L.Callback):
         meta = getattr(datamodule, "meta", None)
         self.trial.set_user_attr(S.RUN_DIR, str(run_dir))
         self.trial.set_user_attr(S.CONFIG, str(run_dir / "config.yaml"))
-        self.trial.set_user_attr(S.VARIANT, getattr(cls, "variant", cls.__name__.lower()))
+        self.trial.set_user_attr(S.VARIANT, variant_of(cls))
         if meta is not None:
             self.trial.set_user_attr(S.TASK, meta.task)
         log.info("trial %d: %s", self.trial.number, run_dir)
@@ -140,7 +142,7 @@ class Objective:
             "--run_root",
             str(self.study_root),
             "--run_name",
-            f"trial-{number:04d}",
+            trial_name(number),
         ]
 
     def __call__(self, trial: optuna.Trial) -> float:

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from hdril.errors import HdrilError
+from hdril.run_dirs import study_root
 from hdril.sweep.space import SearchSpace, check_config_keys, check_study_name, load_space
 from hdril.sweep.storage import default_storage, describe, normalize_url, open_storage
 
@@ -70,10 +71,6 @@ def available_cores() -> int:
 
 def threads_per_worker(workers: int, threads: int | None) -> int:
     return threads if threads is not None else max(1, available_cores() // workers)
-
-
-def study_root(run_root: str | Path, study: str) -> Path:
-    return Path(run_root) / "sweeps" / study
 
 
 @contextmanager
