@@ -10,6 +10,7 @@ import pytest
 
 from hdril.models import catalog
 from hdril.models.base import DynamicsModel
+from hdril.models.variants import GruGru
 
 
 @pytest.mark.parametrize("entry", [e for e in catalog.CATALOG if e.class_path], ids=str)
@@ -36,15 +37,19 @@ def test_table_2_order_labels_and_families() -> None:
     assert catalog.label("my_variant") == "my_variant"
 
 
-def test_a_class_of_the_users_own_is_named_after_itself() -> None:
+def test_a_subclass_of_no_entry_keeps_its_parents_name() -> None:
     class MyModel(DynamicsModel):
         pass
 
-    class Named(DynamicsModel):
+    class TweakedGru(GruGru):
+        pass
+
+    class Named(GruGru):
         variant = "named"
 
-    assert MyModel.variant == "mymodel" and Named.variant == "named"
-    assert catalog.variant_of(object()) == "object"
+    assert MyModel.variant == "dynamics" and TweakedGru.variant == "gru_gru"
+    assert Named.variant == "named" and catalog.variant_of(Named) == "named"
+    assert catalog.variant_of(object()) == "object"  # not a model: named after its class
 
 
 def test_the_catalogue_does_not_import_torch() -> None:

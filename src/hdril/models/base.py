@@ -147,31 +147,8 @@ class DynamicsModel(SpecModule):
         )
         require(0 < lr_factor < 1, f"{name}: lr_factor must be in (0, 1), got {lr_factor}")
         require(lr_patience >= 0 and lr_min >= 0, f"{name}: lr_patience, lr_min must be >= 0")
-        self.check_sizes(
-            hidden_size=hidden_size,
-            gru_layers=gru_layers,
-            encoder_fc_layers=encoder_fc_layers,
-            decoder_fc_layers=decoder_fc_layers,
-            gat_layers=gat_layers,
-            gat_heads=gat_heads,
-            gat_channels=gat_channels,
-        )
-        self.check_learning_rates(encoder_lr=encoder_lr, decoder_lr=decoder_lr)
-        self.check_non_negative(
-            kl_weight=kl_weight,
-            encoder_step_weight=encoder_step_weight,
-            weight_decay=weight_decay,
-            gat_node_embedding=gat_node_embedding,
-        )
+        self.check_options(locals())
         require(logvar_bound > 0, f"{name}: logvar_bound must be positive, got {logvar_bound}")
-        for arg, value, literal in (
-            ("fc_activation", fc_activation, Activation),
-            ("fc_init", fc_init, FcInit),
-        ):
-            require(
-                value in allowed(literal),
-                f"{name}: {arg} must be one of {list(allowed(literal))}, got {value!r}",
-            )
         require(
             encoder_reads in allowed(EncoderReads),
             f"{name}: encoder_reads must be {spoken(allowed(EncoderReads), quote=True)}, "

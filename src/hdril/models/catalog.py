@@ -93,12 +93,12 @@ def combined_label(parts: tuple[str, ...]) -> str | None:
     return None
 
 
-def name_of_class(cls: type) -> str:
-    """The catalogue name of a model class, found by its class path.
+def catalogue_name(cls: type) -> str | None:
+    """The name of the entry whose class path names ``cls``, or None.
 
     A class matches an entry when their class names agree and the class's module lies inside the
     entry's module (``hdril.models.variants.multi.ResIntMulti`` is ``hdril.models.variants.
-    ResIntMulti``). A class of no entry (a model of the user's own) is named after itself.
+    ResIntMulti``).
     """
     module = cls.__module__
     for e in CATALOG:
@@ -109,7 +109,12 @@ def name_of_class(cls: type) -> str:
             module == entry_module or module.startswith(entry_module + ".")
         ):
             return e.name
-    return cls.__name__.lower()
+    return None
+
+
+def name_of_class(cls: type) -> str:
+    """The catalogue name of a model class; a class of no entry is named after itself."""
+    return catalogue_name(cls) or cls.__name__.lower()
 
 
 def variant_of(model: object) -> str:

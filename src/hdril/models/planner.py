@@ -105,20 +105,7 @@ class Planner(SpecModule):
     ) -> None:
         super().__init__()
         self.setup_data(data)
-        self.check_sizes(
-            hidden_size=hidden_size,
-            encoder_fc_layers=encoder_fc_layers,
-            decoder_fc_layers=decoder_fc_layers,
-            gat_layers=gat_layers,
-            gat_heads=gat_heads,
-            gat_channels=gat_channels,
-        )
-        self.check_learning_rates(encoder_lr=encoder_lr, decoder_lr=decoder_lr)
-        self.check_non_negative(
-            weight_decay=weight_decay,
-            state_noise=state_noise,
-            gat_node_embedding=gat_node_embedding,
-        )
+        self.check_options(locals())
         if history is not None and history < 1:
             raise HdrilError(f"Planner: history must be >= 1 state, got {history}")
         self.check_graph_options(use_graph, Planner.__init__, locals())

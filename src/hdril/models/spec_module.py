@@ -20,7 +20,8 @@ from torch import Tensor, nn
 
 from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
-from hdril.models.catalog import name_of_class
+from hdril.models.catalog import catalogue_name
+from hdril.models.fc import Activation, FcInit
 from hdril.models.graph import FeatureGraphAttention
 from hdril.models.loading import CheckpointClassMixin
 
@@ -33,6 +34,27 @@ GRAPH_OPTIONS = (
     "gat_skip",
     "gat_on_state",
 )
+
+
+# Options several models take, by what a valid value is.
+SIZE_OPTIONS = (
+    "hidden_size",
+    "gru_layers",
+    "encoder_fc_layers",
+    "decoder_fc_layers",
+    "gat_layers",
+    "gat_heads",
+    "gat_channels",
+)
+RATE_OPTIONS = ("encoder_lr", "decoder_lr")
+NON_NEGATIVE_OPTIONS = (
+    "kl_weight",
+    "encoder_step_weight",
+    "weight_decay",
+    "gat_node_embedding",
+    "state_noise",
+)
+CHOICE_OPTIONS: dict[str, Any] = {"fc_activation": Activation, "fc_init": FcInit}
 
 
 def require(ok: bool, message: str) -> None:
@@ -69,35 +91,39 @@ class SpecModule(CheckpointClassMixin, L.LightningModule):
     """Base of the LightningModules trained on the demo DataModule.
 
     A subclass calls :meth:`setup_data` in its ``__init__`` and :meth:`two_group_adam` in
-    ``configure_optimizers``. Its ``variant`` is its catalogue name unless the class sets one.
+    ``configure_optimizers``. Its ``variant`` is its catalogue name unless the class sets one; a
+    subclass of no entry inherits its parent's.
     """
 
     variant: ClassVar[str] = "model"
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
-        if "variant" not in cls.__dict__:
-            cls.variant = name_of_class(cls)
+        name = catalogue_name(cls)
+        if "variant" not in cls.__dict__ and name is not None:
+            cls.variant = name  # a class of no entry keeps its parent's (a tweaked GruGru)
 
     # -- checks ----------------------------------------------------------------------------
-    def check_sizes(self, **values: Any) -> None:
-        """Layer counts and widths: whole numbers of at least 1."""
+    def check_options(self, values: Mapping[str, Any]) -> None:
+        """Check the options in ``values`` (an ``__init__``'s locals) that this base knows:
+        sizes, learning rates, weights and the FC layers' choices, each named on failure."""
         name = type(self).__name__
-        for arg, value in values.items():
+        for arg in (a for a in SIZE_OPTIONS if a in values):
+            value = values[arg]
             require(
                 isinstance(value, int) and not isinstance(value, bool) and value >= 1,
                 f"{name}: {arg} must be >= 1, got {value}",
             )
-
-    def check_learning_rates(self, **values: float) -> None:
-        name = type(self).__name__
-        for arg, value in values.items():
-            require(value > 0, f"{name}: {arg} must be positive, got {value}")
-
-    def check_non_negative(self, **values: float) -> None:
-        name = type(self).__name__
-        for arg, value in values.items():
-            require(value >= 0, f"{name}: {arg} must be >= 0, got {value}")
+        for arg in (a for a in RATE_OPTIONS if a in values):
+            require(values[arg] > 0, f"{name}: {arg} must be positive, got {values[arg]}")
+        for arg in (a for a in NON_NEGATIVE_OPTIONS if a in values):
+            require(values[arg] >= 0, f"{name}: {arg} must be >= 0, got {values[arg]}")
+        for arg, literal in CHOICE_OPTIONS.items():
+            if arg in values:
+                require(
+                    values[arg] in allowed(literal),
+                    f"{name}: {arg} must be one of {list(allowed(literal))}, got {values[arg]!r}",
+                )
 
     def check_graph_options(
         self, has_graph: bool, init: Callable[..., Any], values: Mapping[str, Any]
