@@ -9,14 +9,15 @@ import pytest
 
 from hdril.cli import main as hdril
 from hdril.errors import HdrilError
-from hdril.reproduce import TABLE2, ReproduceRequest, Reproduction, available_variants
+from hdril.models.catalog import TABLE_2
+from hdril.reproduce import ReproduceRequest, Reproduction, available_variants
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
 
 
 def test_every_table_2_variant_has_a_table_lift_config() -> None:
-    assert available_variants(CONF, "table_lift", None) == list(TABLE2)
+    assert available_variants(CONF, "table_lift", None) == list(TABLE_2)
     assert available_variants(CONF, "peg_in_hole", None) == ["gru_gru", "resint", "resint_multi"]
 
 
@@ -47,7 +48,7 @@ def test_plan_of_a_paper_scale_run(tmp_path: Path) -> None:
     gru = run.fit_args("gru_gru")
     assert gru[gru.index("--trainer.max_time") + 1] == "00:00:01:00"  # the override
     rows = dict(run.evaluations())
-    assert list(rows)[:2] == ["expert", "hdr_il"] and set(TABLE2) <= set(rows)
+    assert list(rows)[:2] == ["expert", "hdr_il"] and set(TABLE_2) <= set(rows)
     assert "--planner" in rows["hdr_il"] and "--planner" not in rows["resint_multi"]
     assert run.train_path == tmp_path / "data/table_lift/train.h5"
 

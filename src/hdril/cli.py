@@ -223,7 +223,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 # -- evaluation -------------------------------------------------------------------------------
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from hdril.eval.evaluate import EvaluationRequest, evaluate, markdown_report
+    from hdril.eval.evaluate import EvaluationRequest, evaluate
+    from hdril.eval.results import markdown_report, parse_run
 
     if args.expert == bool(args.ckpt):
         raise HdrilError("give either --ckpt (a trained model) or --expert")
@@ -251,7 +252,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         task=args.task,
     )
     result = evaluate(request, overwrite=args.overwrite)
-    print(markdown_report([result]))
+    print(markdown_report([parse_run(result, out)]))
     print(f"{out}: evaluation.json, evaluation.md, projections.npz")
     return 0
 
@@ -317,6 +318,9 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from hdril import __version__
+    from hdril.models.catalog import trainable_names
+    from hdril.reproduce import SCALES
+    from hdril.sim.scene import GraspMode
     from hdril.sim.seeding import SPLITS
     from hdril.sim.tasks import TASKS
 
@@ -336,7 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
     g.add_argument("--workers", type=int, default=1, help="simulator processes (default 1)")
     g.add_argument("--shard", default="1/1", help="K/N: generate the K-th of N disjoint shares")
-    g.add_argument("--grasp-mode", choices=("constraint", "friction"), default=None)
+    g.add_argument("--grasp-mode", choices=[m.value for m in GraspMode], default=None)
     g.add_argument("--config", help="YAML with task_config / physics / rig overrides")
     g.add_argument("--max-attempts", type=int, default=25, help="per demo before giving up")
     g.add_argument("--overwrite", action="store_true", help="replace an existing, different file")
@@ -419,13 +423,19 @@ def build_parser() -> argparse.ArgumentParser:
         "reproduce", help="generate, train every Table 2 variant and HDR-IL, evaluate, compare"
     )
     rp.add_argument("--task", required=True, choices=sorted(TASKS))
-    rp.add_argument("--scale", required=True, choices=("small", "paper"))
+    rp.add_argument("--scale", required=True, choices=list(SCALES))
     rp.add_argument("--out", help="output folder (default runs/reproduce/<task>-<scale>)")
     rp.add_argument("--data-dir", help="where the train/test files live (default <out>/data)")
     rp.add_argument("--seed", type=int, default=0)
     rp.add_argument("--workers", type=int, default=2, help="simulator processes")
     rp.add_argument("--jobs", type=int, default=2, help="trainings run at once")
-    rp.add_argument("--variants", nargs="+", help="Table 2 variants (default: all configured)")
+    rp.add_argument(
+        "--variants",
+        nargs="+",
+        choices=trainable_names(),
+        metavar="VARIANT",
+        help="Table 2 variants (default: all configured)",
+    )
     rp.add_argument("--samples", type=int, default=8)
     rp.add_argument("--gifs", type=int, default=1, help="rollout GIFs per variant")
     rp.add_argument("--fit-arg", action="append", default=[], help="extra hdril fit argument")

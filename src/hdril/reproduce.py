@@ -23,23 +23,11 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
+from hdril import run_dirs
 from hdril.errors import HdrilError
-
-# Table 2's rows (and the extra ODE variant when asked for), in the paper's order.
-TABLE2 = (
-    "gru_gru",
-    "res",
-    "int",
-    "resint",
-    "gru_gru_multi",
-    "res_multi",
-    "int_multi",
-    "resint_multi",
-)
-HDR_IL = "hdr_il"
-PLANNER = "planner"
+from hdril.eval import results
+from hdril.models.catalog import EXPERT, HDR_IL, PLANNER, TABLE_2, entry, label
 
 
 @dataclass(frozen=True)
@@ -115,14 +103,22 @@ class ReproduceRequest:
             raise HdrilError(f"--task must be one of {sorted(scale.train_demos)}, got {self.task}")
 
 
+def _hdr_il_parts() -> tuple[str, ...]:
+    """The models HDR-IL evaluates together (its dynamics model and the planner)."""
+    hdr_il = entry(HDR_IL)
+    assert hdr_il is not None
+    return hdr_il.made_of
+
+
 def available_variants(conf_dir: Path, task: str, wanted: tuple[str, ...] | None) -> list[str]:
     """Table 2 variants with a config for ``task`` (or exactly ``wanted``, each checked)."""
-    names = list(wanted or [v for v in TABLE2 if (conf_dir / task / f"{v}.yaml").is_file()])
+    names = list(wanted or [v for v in TABLE_2 if (conf_dir / task / f"{v}.yaml").is_file()])
     for name in names:
         if not (conf_dir / task / f"{name}.yaml").is_file():
             raise HdrilError(f"no config {conf_dir / task / name}.yaml for variant {name!r}")
-    if "resint_multi" not in names:
-        raise HdrilError("HDR-IL needs the resint_multi variant")
+    dynamics = [part for part in _hdr_il_parts() if part != PLANNER]
+    if not set(dynamics) <= set(names):
+        raise HdrilError(f"{label(HDR_IL)} needs the {', '.join(dynamics)} variant")
     if not (conf_dir / task / f"{PLANNER}.yaml").is_file():
         raise HdrilError(f"no planner config {conf_dir / task / PLANNER}.yaml")
     return names
@@ -195,29 +191,30 @@ class Reproduction:
             "--data.train_path", str(self.train_path),
             "--data.test_path", str(self.test_path),
             "--run_root", str(self.out / "runs"),
-            "--run_name", f"seed{req.seed}",
+            "--run_name", run_dirs.seed_name(req.seed),
             "--seed_everything", str(req.seed),
             *req.extra_fit_args,
         ]  # fmt: skip
         return args
 
     def run_dir(self, name: str) -> Path:
-        variant = PLANNER if name == PLANNER else name
-        return self.out / "runs" / self.request.task / variant / f"seed{self.request.seed}"
+        req = self.request
+        return run_dirs.training_run(
+            self.out / "runs", req.task, name, run_dirs.seed_name(req.seed)
+        )
 
     def _fit(self, name: str, threads: int) -> None:
         run = self.run_dir(name)
         log = self.out / "logs" / f"fit_{name}.log"
-        done = run / "FINISHED"
+        done = run / run_dirs.FINISHED_FILE
         if done.is_file():
             self.say(f"fit: {name} already trained ({run})")
             return
         args = ["fit", *self.fit_args(name)]
-        if (run / "checkpoints" / "last.ckpt").is_file():
+        if run_dirs.checkpoint(run, "last").is_file():
             args += ["--ckpt_path", "last"]  # resume an interrupted fit
-        elif run.is_dir() and any(run.iterdir()):
-            aside = run.with_name(f"{run.name}.incomplete-{int(time.time())}")
-            run.rename(aside)  # a fit that died before its first checkpoint: kept, not deleted
+        elif run_dirs.is_taken(run):
+            aside = run_dirs.set_aside_incomplete(run)  # died before its first checkpoint
             self.say(f"fit: {name}: moved an incomplete run aside to {aside}")
         started = time.perf_counter()
         self.say(f"fit: {name} ...")
@@ -227,7 +224,7 @@ class Reproduction:
 
     def train(self) -> None:
         # HDR-IL's parts first: they have the longest budgets and matter most
-        names = [n for n in ("resint_multi", PLANNER) if n in self.variants or n == PLANNER]
+        names = [n for n in _hdr_il_parts() if n in self.variants or n == PLANNER]
         names += [n for n in self.variants if n not in names]
         for name in names:
             self.commands.append(shlex.join(["hdril", "fit", *self.fit_args(name)]))
@@ -248,25 +245,26 @@ class Reproduction:
             "--seed", str(req.seed),
             "--gifs", str(req.gifs),
         ]  # fmt: skip
-        best = {n: str(self.run_dir(n) / "checkpoints" / "best.ckpt") for n in self.variants}
-        planner = str(self.run_dir(PLANNER) / "checkpoints" / "best.ckpt")
-        rows = [("expert", ["--expert", *common])]
-        rows.append((HDR_IL, ["--ckpt", best["resint_multi"], "--planner", planner, *common]))
+        best = {n: str(run_dirs.checkpoint(self.run_dir(n))) for n in self.variants}
+        planner = str(run_dirs.checkpoint(self.run_dir(PLANNER)))
+        (dynamics,) = [part for part in _hdr_il_parts() if part != PLANNER]
+        rows = [(EXPERT, ["--expert", *common])]
+        rows.append((HDR_IL, ["--ckpt", best[dynamics], "--planner", planner, *common]))
         rows += [(name, ["--ckpt", best[name], *common]) for name in self.variants]
         return rows
 
-    def evaluate(self) -> list[dict[str, Any]]:
-        results = []
+    def evaluate(self) -> list[results.EvalRun]:
+        runs = []
         for name, args in self.evaluations():
             out = self.out / "eval" / name
             cmd = _hdril("evaluate", "--task", self.request.task, *args, "--out", str(out))
             self.commands.append(shlex.join(["hdril", *cmd[3:]]))
-            if not (out / "evaluation.json").is_file():
+            if not results.is_evaluation_dir(out):
                 self.say(f"evaluate: {name} ...")
                 threads = max(1, (os.cpu_count() or 1) // self.request.workers)
                 _run(cmd, self.out / "logs" / f"evaluate_{name}.log", threads)
-            results.append(json.loads((out / "evaluation.json").read_text()))
-        return results
+            runs.append(results.load_run(out))
+        return runs
 
     # -- all ---------------------------------------------------------------------------------
     def run(self) -> Path:
@@ -274,14 +272,10 @@ class Reproduction:
         self.out.mkdir(parents=True, exist_ok=True)
         self.generate()
         self.train()
-        results = self.evaluate()
-        from hdril.eval.evaluate import (
-            comparison_table,
-            package_versions,
-        )  # after training: torch-heavy
-
-        table = comparison_table(results)
+        runs = self.evaluate()
+        table = results.comparison_table(runs)
         req = self.request
+        group_by = next((r.errors.group_by for r in runs if r.errors is not None), "primitive")
         summary = {
             "task": req.task,
             "scale": req.scale,
@@ -291,15 +285,15 @@ class Reproduction:
             "evaluations": [str(self.out / "eval" / name) for name, _ in self.evaluations()],
             "command": req.command_line(),
             "commands": self.commands,
-            "versions": package_versions(),
+            "versions": results.package_versions(),
             "wall_s": round(time.perf_counter() - started, 1),
         }
-        (self.out / "comparison.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (self.out / results.COMPARISON_FILE).write_text(json.dumps(summary, indent=2) + "\n")
         lines = [
             f"# {req.task}: variants compared ({req.scale} scale, seed {req.seed})",
             "",
-            f"{results[0]['num_starts']} held-out starts from `{self.test_path}`; error per "
-            f"{results[0]['errors']['group_by']} in cm (mean ± one s.d. over predicted ticks); "
+            f"{runs[0].num_starts} held-out starts from `{self.test_path}`; error per "
+            f"{group_by} in cm (mean ± one s.d. over predicted ticks); "
             "success = the task's own check after IK execution, 95 % Wilson interval.",
             "",
             table,
@@ -316,7 +310,8 @@ class Reproduction:
             *(f"- {k} {v}" for k, v in summary["versions"].items()),
             "",
         ]
-        (self.out / "comparison.md").write_text("\n".join(lines))
+        report = self.out / results.COMPARISON_REPORT
+        report.write_text("\n".join(lines))
         self.say(table)
-        self.say(f"comparison: {self.out / 'comparison.md'}")
-        return self.out / "comparison.md"
+        self.say(f"comparison: {report}")
+        return report

@@ -12,7 +12,7 @@ import torch
 from hdril.cli import main as hdril
 from hdril.data.datamodule import DemoDataModule
 from hdril.errors import HdrilError
-from hdril.eval.evaluate import EvaluationRequest, comparison_table, error_table, evaluate
+from hdril.eval.evaluate import EvaluationRequest, error_table, evaluate
 from hdril.eval.stats import Rate, wilson_interval
 from hdril.training import main as lightning
 
@@ -131,28 +131,6 @@ def test_same_seed_same_evaluation(
         with np.load(tmp_path / str(k) / "projections.npz") as npz:
             runs.append(npz["mean"])
     np.testing.assert_array_equal(runs[0], runs[1])
-
-
-def test_comparison_table_format() -> None:
-    def result(label: str, rate: int) -> dict:
-        return {
-            "label": label,
-            "errors": {
-                "group_by": "primitive",
-                "names": ["a", "b"],
-                "mean_cm": [1.234, float("nan")],
-                "std_cm": [0.5, float("nan")],
-                "all_mean_cm": 1.0,
-                "all_std_cm": 0.1,
-            },
-            "success": {"open_loop": Rate(rate, 10).to_dict(), "replanned": None},
-            "planner_accuracy": None,
-        }
-
-    lines = comparison_table([result("X", 5), result("Y", 10)]).splitlines()
-    assert lines[0].startswith("| model | a | b | all | success (open loop)")
-    assert lines[2] == "| X | 1.23 ± 0.50 | — | 1.00 ± 0.10 | 50 % [24, 76] (5/10) | — | — |"
-    assert "100 % [72, 100] (10/10)" in lines[3]
 
 
 @pytest.mark.parametrize(

@@ -11,13 +11,17 @@ import pytest
 
 from hdril.errors import HdrilError
 from hdril.eval.results import (
+    SCHEMA,
+    comparison_table,
     display_names,
     find_eval_dirs,
     load_projections,
     load_run,
     load_runs,
+    parse_run,
     wilson_interval,
 )
+from hdril.eval.stats import Rate
 from hdril.report.tables import comparison_tables, format_rate
 from tests.report.fabricate import fabricate_eval_dir, write_train_run
 
@@ -76,6 +80,32 @@ def test_paths_outside_are_taken_as_given(tmp_path: Path) -> None:
     run = load_run(d)
     assert run.train_run == train and run.train_seed == 7
     assert run.checkpoint == d / "no.ckpt"  # relative, not found anywhere: inside the dir
+
+
+def test_comparison_table_format() -> None:
+    def result(label: str, rate: int) -> dict:
+        return {
+            "schema": SCHEMA,
+            "task": "table_lift",
+            "variant": "gru_gru",
+            "label": label,
+            "errors": {
+                "group_by": "primitive",
+                "names": ["a", "b"],
+                "mean_cm": [1.234, float("nan")],
+                "std_cm": [0.5, float("nan")],
+                "all_mean_cm": 1.0,
+                "all_std_cm": 0.1,
+            },
+            "success": {"open_loop": Rate(rate, 10).to_dict(), "replanned": None},
+            "planner_accuracy": None,
+        }
+
+    runs = [parse_run(result("X", 5), Path("x")), parse_run(result("Y", 10), Path("y"))]
+    lines = comparison_table(runs).splitlines()
+    assert lines[0].startswith("| model | a | b | all | success (open loop)")
+    assert lines[2] == "| X | 1.23 ± 0.50 | — | 1.00 ± 0.10 | 50 % [24, 76] (5/10) | — | — |"
+    assert "100 % [72, 100] (10/10)" in lines[3]
 
 
 def test_wilson_interval() -> None:

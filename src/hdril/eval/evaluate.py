@@ -10,20 +10,18 @@
 Without a checkpoint the demonstrations themselves are executed through the same control path:
 the scripted expert's upper bound (its trajectory error is zero by construction).
 
-An evaluation directory holds ``evaluation.json`` (schema below, read by ``hdril report``),
-``evaluation.md`` (the table), ``projections.npz`` (demonstrated and projected trajectories with
-the spread of the latent samples) and, when asked, ``rollouts/<index>.gif``.
+:func:`evaluate` runs three steps: :func:`project` (the model's trajectories from every held-out
+start), :func:`execute` (those trajectories in the simulator) and :func:`record` (the numbers),
+then hands them to ``hdril.eval.results.write_evaluation``, which owns the directory's files.
 """
 
 from __future__ import annotations
 
 import datetime as dt
-import json
 import shlex
 import sys
 import time
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -31,20 +29,21 @@ import numpy as np
 import torch
 
 from hdril.control import execute_many
+from hdril.control.executor import RolloutResult
 from hdril.data.reader import DemoDataset
+from hdril.data.schema import DatasetMeta
 from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
-from hdril.eval.closed_loop import ReplanJob, replan_many
+from hdril.eval import results
+from hdril.eval.closed_loop import ReplanJob, ReplanResult, replan_many
 from hdril.eval.projection import Projection, Projector, planner_accuracy
 from hdril.eval.stats import Rate
+from hdril.models import catalog
 from hdril.models.base import DynamicsModel
 from hdril.models.loading import load_checkpoint
 from hdril.models.metrics import grouped_error, tick_error_cm
 from hdril.models.planner import Planner
 from hdril.run_dirs import run_of
-
-SCHEMA = 1
-EXPERT = "expert"
 
 
 @dataclass
@@ -84,34 +83,14 @@ class EvaluationRequest:
 
 
 def default_label(model: DynamicsModel | None, planner: Planner | None) -> str:
+    """The catalogue's label of what is evaluated (HDR-IL for its planner + ResInt Multi)."""
     if model is None:
-        return "expert"
-    names = {
-        "gru_gru": "GRU-GRU",
-        "res": "Res",
-        "int": "Int",
-        "resint": "ResInt",
-        "ode": "ODE",
-        "gru_gru_multi": "GRU-GRU Multi",
-        "res_multi": "Res Multi",
-        "int_multi": "Int Multi",
-        "resint_multi": "ResInt Multi",
-    }
-    variant = getattr(model, "variant", type(model).__name__)
-    if planner is not None and variant == "resint_multi":
-        return "HDR-IL"
-    label = names.get(variant, variant)
-    return f"{label} + planner" if planner is not None else label
-
-
-def package_versions() -> dict[str, str]:
-    out = {}
-    for package in ("hdril", "torch", "lightning", "torch-geometric", "pybullet", "numpy"):
-        try:
-            out[package] = metadata.version(package)
-        except metadata.PackageNotFoundError:
-            out[package] = "unknown"
-    return out
+        return catalog.label(catalog.EXPERT)
+    variant = catalog.variant_of(model)
+    if planner is None:
+        return catalog.label(variant)
+    combined = catalog.combined_label((variant, catalog.variant_of(planner)))
+    return combined or f"{catalog.label(variant)} + planner"
 
 
 def _load_models(request: EvaluationRequest) -> tuple[DynamicsModel | None, Planner | None]:
@@ -155,17 +134,49 @@ def error_table(
     }
 
 
-def _write_gif(path: Path, frames: list[np.ndarray], fps: float = 10.0) -> None:
-    import imageio.v2 as imageio
+@dataclass
+class Projected:
+    """The held-out starts and what is executed from each: the model's projections, or the
+    demonstrations themselves for the expert."""
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimsave(path, frames, duration=1.0 / fps, loop=0)
+    meta: DatasetMeta
+    spec: DataSpec
+    model: DynamicsModel | None
+    planner: Planner | None
+    index: np.ndarray  # (N,) demo indices of the starts
+    demos: np.ndarray  # (N, T, F)
+    parameters: np.ndarray  # (N, P)
+    true_primitive: np.ndarray  # (N, T)
+    true_phase: np.ndarray  # (N, T)
+    mean: np.ndarray  # (N, T, F) projected mean
+    std: np.ndarray  # (N, T, F) spread of the latent samples
+    predicted_primitive: np.ndarray  # (N, T)
+    executed: list[tuple[np.ndarray, np.ndarray]]  # per start: states and primitive per tick
+    projections: list[Projection] = field(default_factory=list)  # empty for the expert
+
+    @property
+    def num_starts(self) -> int:
+        return len(self.index)
+
+    def jobs(self) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+        return [
+            (int(self.index[i]), self.parameters[i], *self.executed[i])
+            for i in range(self.num_starts)
+        ]
 
 
-def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, Any]:
-    """Run the evaluation and write its directory; returns the ``evaluation.json`` content."""
+@dataclass
+class Executed:
+    """The closed-loop outcomes: open loop per start, re-planned (Multi models) and rendered."""
+
+    open_loop: list[RolloutResult]
+    replanned: list[ReplanResult] | None
+    frames: dict[int, list[np.ndarray]]  # test index -> GIF frames
+
+
+def project(request: EvaluationRequest, overwrite: bool = False) -> Projected:
+    """Read the test file and models, check they fit, and project every start."""
     request.check()
-    started = time.perf_counter()
     dataset = DemoDataset(request.test_path)
     meta = dataset.meta
     if request.task is not None and request.task != meta.task:
@@ -181,12 +192,11 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
     why = spec.compatible_with(meta)
     if why:
         raise HdrilError(f"{request.test_path}: does not match the model's data: {why}")
-    if (request.out / "evaluation.json").exists() and not overwrite:
+    if results.is_evaluation_dir(request.out) and not overwrite:
         raise HdrilError(
             f"{request.out} already holds an evaluation; choose another --out or pass --overwrite"
         )
 
-    # -- projections -----------------------------------------------------------------------
     projections: list[Projection] = []
     if model is None:
         mean, std = demos.astype(np.float64), np.zeros_like(demos, dtype=np.float64)
@@ -206,34 +216,40 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
         std = np.stack([p.std for p in projections])
         predicted_primitive = np.stack([p.primitive for p in projections])
         executed = [(p.executed, p.executed_primitive) for p in projections]
+    return Projected(
+        meta,
+        spec,
+        model,
+        planner,
+        index,
+        demos,
+        parameters,
+        true_primitive,
+        true_phase,
+        mean,
+        std,
+        predicted_primitive,
+        executed,
+        projections,
+    )
 
-    request.out.mkdir(parents=True, exist_ok=True)
-    multi_phase = len(spec.phase_names) > 1
-    by_primitive = error_table(spec, mean, demos, true_primitive, list(spec.primitive_names))
-    by_phase = error_table(spec, mean, demos, true_phase, list(spec.phase_names))
-    errors = {"group_by": "phase" if multi_phase else "primitive"}
-    errors |= by_phase if multi_phase else by_primitive
 
-    accuracy = confusion = None
-    if planner is not None:
-        value, matrix = planner_accuracy([p.decisions for p in projections], spec.num_primitives)
-        accuracy = value
-        confusion = {"labels": [*spec.primitive_names, "done"], "matrix": matrix.tolist()}
-
-    # -- closed loop -------------------------------------------------------------------------
-    jobs = [(int(index[i]), parameters[i], *executed[i]) for i in range(n)]
-    open_loop = execute_many(meta, jobs, workers=request.workers)
+def execute(request: EvaluationRequest, projected: Projected) -> Executed:
+    """Track every projection in the simulator: open loop, re-planned, and the GIFs asked for."""
+    p, meta = projected, projected.meta
+    jobs = p.jobs()
+    open_loop = list(execute_many(meta, jobs, workers=request.workers))
     replanned = None
-    if request.replan and model is not None and model.per_primitive:
+    if request.replan and p.model is not None and p.model.per_primitive:
         assert request.checkpoint is not None
         replan_jobs = [
             ReplanJob(
-                int(index[i]),
-                parameters[i],
-                demos[i, : spec.observed],
-                request.seed + int(index[i]),
+                int(p.index[i]),
+                p.parameters[i],
+                p.demos[i, : p.spec.observed],
+                request.seed + int(p.index[i]),
             )
-            for i in range(n)
+            for i in range(p.num_starts)
         ]
         replanned = list(
             replan_many(
@@ -246,29 +262,49 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
                 workers=request.workers,
             )
         )
-    gifs: dict[int, str] = {}
+    frames: dict[int, list[np.ndarray]] = {}
     if request.gifs:
         rendered = execute_many(meta, jobs[: request.gifs], workers=request.workers, render=True)
         for job, result in zip(jobs, rendered):
             if result.frames:
-                name = f"rollouts/{job[0]}.gif"
-                _write_gif(request.out / name, result.frames)
-                gifs[job[0]] = name
+                frames[job[0]] = result.frames
+    return Executed(open_loop, replanned, frames)
 
+
+def record(
+    request: EvaluationRequest, projected: Projected, executed: Executed, wall_s: float
+) -> dict[str, Any]:
+    """The ``evaluation.json`` content (``hdril.eval.results`` reads it back as an EvalRun)."""
+    p, spec, model, planner = projected, projected.spec, projected.model, projected.planner
+    n = p.num_starts
+    multi_phase = len(spec.phase_names) > 1
+    by_primitive = error_table(spec, p.mean, p.demos, p.true_primitive, list(spec.primitive_names))
+    by_phase = error_table(spec, p.mean, p.demos, p.true_phase, list(spec.phase_names))
+    errors = {"group_by": "phase" if multi_phase else "primitive"}
+    errors |= by_phase if multi_phase else by_primitive
+
+    accuracy = confusion = None
+    if planner is not None:
+        value, matrix = planner_accuracy([q.decisions for q in p.projections], spec.num_primitives)
+        accuracy = value
+        confusion = {"labels": [*spec.primitive_names, "done"], "matrix": matrix.tolist()}
+
+    open_loop, replanned = executed.open_loop, executed.replanned
     rollouts = []
     for i, result in enumerate(open_loop):
+        index = int(p.index[i])
         entry = {
-            "index": int(index[i]),
+            "index": index,
             "success": bool(result.success),
             "reason": result.reason,
             "replanned_success": None if replanned is None else bool(replanned[i].success),
             "replanned_reason": None if replanned is None else replanned[i].reason,
-            "gif": gifs.get(int(index[i])),
+            "gif": results.gif_name(index) if index in executed.frames else None,
         }
-        if projections:
-            entry["sequence"] = [spec.primitive_names[p] for p in projections[i].sequence]
+        if p.projections:
+            entry["sequence"] = [spec.primitive_names[q] for q in p.projections[i].sequence]
         if replanned is not None:
-            entry["replanned_sequence"] = [spec.primitive_names[p] for p in replanned[i].sequence]
+            entry["replanned_sequence"] = [spec.primitive_names[q] for q in replanned[i].sequence]
         rollouts.append(entry)
     success = {
         "open_loop": Rate(sum(r.success for r in open_loop), n).to_dict(),
@@ -276,12 +312,11 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
         if replanned is None
         else Rate(sum(r.success for r in replanned), n).to_dict(),
     }
-
-    result: dict[str, Any] = {
-        "schema": SCHEMA,
-        "task": meta.task,
+    return {
+        "schema": results.SCHEMA,
+        "task": p.meta.task,
         "label": request.label or default_label(model, planner),
-        "variant": EXPERT if model is None else getattr(model, "variant", type(model).__name__),
+        "variant": catalog.EXPERT if model is None else catalog.variant_of(model),
         "uses_planner": planner is not None,
         "checkpoint": None if request.checkpoint is None else str(request.checkpoint),
         "planner_checkpoint": None if request.planner is None else str(request.planner),
@@ -298,73 +333,28 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
         "planner_confusion": confusion,
         "rollouts": rollouts,
         "command": request.command,
-        "versions": package_versions(),
+        "versions": results.package_versions(),
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "wall_s": round(time.perf_counter() - started, 2),
+        "wall_s": round(wall_s, 2),
     }
-    np.savez_compressed(
-        request.out / "projections.npz",
-        index=index.astype(np.int64),
-        demo=demos.astype(np.float32),
-        mean=mean.astype(np.float32),
-        std=std.astype(np.float32),
-        primitive=predicted_primitive.astype(np.int64),
-        true_primitive=spec.tick_primitive().astype(np.int64),
-        feature_names=np.asarray(spec.feature_names),
-        primitive_names=np.asarray(spec.primitive_names),
+
+
+def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, Any]:
+    """Run the evaluation and write its directory; returns the ``evaluation.json`` content."""
+    started = time.perf_counter()
+    projected = project(request, overwrite)
+    executed = execute(request, projected)
+    content = record(request, projected, executed, time.perf_counter() - started)
+    p = projected
+    trajectories = results.Projections(
+        index=p.index,
+        demo=p.demos,
+        mean=p.mean,
+        std=p.std,
+        primitive=p.predicted_primitive,
+        true_primitive=p.spec.tick_primitive(),
+        feature_names=tuple(p.spec.feature_names),
+        primitive_names=tuple(p.spec.primitive_names),
     )
-    (request.out / "evaluation.json").write_text(json.dumps(result, indent=2) + "\n")
-    (request.out / "evaluation.md").write_text(markdown_report([result]))
-    return result
-
-
-# -- tables ------------------------------------------------------------------------------------
-def _pct(rate: dict[str, Any] | None) -> str:
-    if rate is None:
-        return "—"
-    low, high = rate["ci95"]
-    count = f"{rate['successes']}/{rate['trials']}"
-    return f"{100 * rate['rate']:.0f} % [{100 * low:.0f}, {100 * high:.0f}] ({count})"
-
-
-def _cell(mean: float, std: float) -> str:
-    return "—" if np.isnan(mean) else f"{mean:.2f} ± {std:.2f}"
-
-
-def comparison_table(results: list[dict[str, Any]]) -> str:
-    """The paper's table (error per primitive or phase, cm) with success rates, as Markdown."""
-    if not results:
-        return ""
-    names = results[0]["errors"]["names"]
-    unit = results[0]["errors"]["group_by"]
-    head = ["model", *names, "all", "success (open loop)", "success (re-planned)", "planner acc."]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in results:
-        e = r["errors"]
-        if e["names"] != names:
-            raise HdrilError(f"{r['label']}: its {unit}s differ from the first result's")
-        cells = [_cell(m, s) for m, s in zip(e["mean_cm"], e["std_cm"])]
-        cells.append(_cell(e["all_mean_cm"], e["all_std_cm"]))
-        acc = r.get("planner_accuracy")
-        cells += [
-            _pct(r["success"]["open_loop"]),
-            _pct(r["success"].get("replanned")),
-            "—" if acc is None else f"{100 * acc:.1f} %",
-        ]
-        lines.append("| " + " | ".join([r["label"], *cells]) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def markdown_report(results: list[dict[str, Any]]) -> str:
-    first = results[0]
-    unit = first["errors"]["group_by"]
-    return (
-        f"# Evaluation: {first['task']}, {first['num_starts']} held-out starts\n\n"
-        f"Trajectory error per {unit}: Euclidean distance of both grippers' positions, mean ± one "
-        "s.d. over predicted ticks, in cm. Success: the task's own check after executing the "
-        "projection with IK, with a 95 % Wilson interval.\n\n"
-        + comparison_table(results)
-        + "\n"
-        + "\n".join(f"- {r['label']}: `{r['command']}`" for r in results)
-        + "\n"
-    )
+    results.write_evaluation(request.out, content, trajectories, executed.frames)
+    return content

@@ -1,19 +1,24 @@
-"""Evaluation directories and training curves as typed records.
+"""The evaluation directory: its files, their schema, the typed records, writer and reader.
 
-``hdril evaluate`` writes one directory per variant (``evaluation.json``, ``projections.npz``,
-``rollouts/*.gif``); ``hdril fit`` writes the training run (``metrics.csv``, ``config.yaml``) the
-evaluation points back to. Reports, notebooks and the wandb export all read them through
+``hdril evaluate`` writes one directory per variant through :func:`write_evaluation`:
+``evaluation.json`` (schema :data:`SCHEMA`), ``evaluation.md`` (the table), ``projections.npz``
+(demonstrated and projected trajectories with the spread of the latent samples) and
+``rollouts/<index>.gif``; the training run it points back to is ``hdril.run_dirs``'s. Reports,
+notebooks, the wandb export and ``hdril reproduce`` read them through :func:`load_run` /
 :func:`load_runs`, so the checks on the files (schema number, required fields, array shapes) are
 made once and a bad file is named in one :class:`~hdril.errors.HdrilError` line instead of
-surfacing later as a KeyError inside a plot.
+surfacing later as a KeyError inside a plot. :func:`comparison_table` is the one Markdown
+rendering of evaluations. Torch-free.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -21,12 +26,16 @@ import numpy as np
 
 from hdril.errors import HdrilError
 from hdril.eval.stats import wilson_interval
+from hdril.models.catalog import is_reference
 from hdril.run_dirs import Curves, has_curves, load_curves, train_seed
 
 SCHEMA = 1
 EVALUATION_FILE = "evaluation.json"
+REPORT_FILE = "evaluation.md"
 PROJECTIONS_FILE = "projections.npz"
-COMPARISON_FILE = "comparison.json"
+ROLLOUTS_DIR = "rollouts"
+COMPARISON_FILE = "comparison.json"  # what ``hdril reproduce`` writes beside its evaluations
+COMPARISON_REPORT = "comparison.md"
 _PROJECTION_KEYS = (
     "index",
     "demo",
@@ -167,7 +176,7 @@ class EvalRun:
     @property
     def is_reference(self) -> bool:
         """The scripted expert: shown for reference, never "best" in a comparison."""
-        return self.variant == "expert"
+        return is_reference(self.variant)
 
 
 # -- small helpers ------------------------------------------------------------------------------
@@ -333,6 +342,11 @@ def load_projections(path: str | Path) -> Projections:
 
 
 # -- evaluation directories ---------------------------------------------------------------------
+def is_evaluation_dir(path: Path) -> bool:
+    """A finished evaluation: ``evaluation.json`` is written last, after every other file."""
+    return (path / EVALUATION_FILE).is_file()
+
+
 def load_run(path: str | Path, study: str | None = None) -> EvalRun:
     """Load one evaluation directory (``evaluation.json`` + optional projections and curves)."""
     path = Path(path)
@@ -347,7 +361,19 @@ def load_run(path: str | Path, study: str | None = None) -> EvalRun:
         data = json.loads(file.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise HdrilError(f"{file}: not valid JSON ({exc})") from None
-    where = str(file)
+    run = parse_run(data, path, study, where=str(file))
+    projections = path / PROJECTIONS_FILE
+    if projections.exists():
+        run.projections = load_projections(projections)
+    if run.train_run is not None and has_curves(run.train_run):
+        run.curves = load_curves(run.train_run)
+    return run
+
+
+def parse_run(data: Any, path: Path, study: str | None = None, where: str | None = None) -> EvalRun:
+    """The record of ``evaluation.json``'s content ``data``, paths resolved against ``path``
+    (the evaluation directory); projections and curves are :func:`load_run`'s to add."""
+    where = where or str(path / EVALUATION_FILE)
     if not isinstance(data, dict):
         raise HdrilError(f"{where}: expected a JSON object")
     schema = data.get("schema")
@@ -360,7 +386,7 @@ def load_run(path: str | Path, study: str | None = None) -> EvalRun:
         raise HdrilError(f"{where}: 'success' must be an object")
     accuracy = _number(data.get("planner_accuracy"), where, "planner_accuracy", allow_none=True)
     train_run = _resolve(path, data.get("train_run"), where, "train_run")
-    run = EvalRun(
+    return EvalRun(
         path=path,
         task=str(_need(data, "task", where)),
         label=str(data.get("label") or data.get("variant") or path.name),
@@ -390,12 +416,136 @@ def load_run(path: str | Path, study: str | None = None) -> EvalRun:
         train_seed=train_seed(train_run),
         raw=data,
     )
-    projections = path / PROJECTIONS_FILE
-    if projections.exists():
-        run.projections = load_projections(projections)
-    if train_run is not None and has_curves(train_run):
-        run.curves = load_curves(train_run)
-    return run
+
+
+# -- writing ------------------------------------------------------------------------------------
+def package_versions() -> dict[str, str]:
+    """The versions an evaluation records (``versions``): what produced its numbers."""
+    out = {}
+    for package in ("hdril", "torch", "lightning", "torch-geometric", "pybullet", "numpy"):
+        try:
+            out[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            out[package] = "unknown"
+    return out
+
+
+def gif_name(index: int) -> str:
+    """Where the GIF of the rollout of test demo ``index`` goes, relative to the directory."""
+    return f"{ROLLOUTS_DIR}/{index}.gif"
+
+
+def save_projections(path: Path, projections: Projections) -> None:
+    """``projections.npz``: plain arrays (no pickles), in the dtypes :func:`load_projections`
+    gives back."""
+    p = projections
+    np.savez_compressed(
+        path,
+        index=np.asarray(p.index).astype(np.int64),
+        demo=np.asarray(p.demo).astype(np.float32),
+        mean=np.asarray(p.mean).astype(np.float32),
+        std=np.asarray(p.std).astype(np.float32),
+        primitive=np.asarray(p.primitive).astype(np.int64),
+        true_primitive=np.asarray(p.true_primitive).astype(np.int64),
+        feature_names=np.asarray(p.feature_names),
+        primitive_names=np.asarray(p.primitive_names),
+    )
+
+
+def _write_gif(path: Path, frames: Sequence[np.ndarray], fps: float = 10.0) -> None:
+    import imageio.v2 as imageio
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    imageio.mimsave(path, list(frames), duration=1.0 / fps, loop=0)
+
+
+def write_evaluation(
+    out: Path,
+    record: dict[str, Any],
+    projections: Projections,
+    gifs: Mapping[int, Sequence[np.ndarray]] | None = None,
+) -> None:
+    """Write an evaluation directory: the rollout GIFs (``gifs``: test index -> frames, each
+    named by :func:`gif_name` in ``record``'s rollouts), ``projections.npz``, then
+    ``evaluation.json`` (``record``, schema :data:`SCHEMA`) and ``evaluation.md``.
+
+    ``evaluation.json`` comes after the files it describes, so a directory holding it is
+    complete (:func:`is_evaluation_dir`).
+    """
+    if record.get("schema") != SCHEMA:
+        raise HdrilError(
+            f"an evaluation record must have schema {SCHEMA}, got {record.get('schema')!r}"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    for index, frames in (gifs or {}).items():
+        _write_gif(out / gif_name(index), frames)
+    save_projections(out / PROJECTIONS_FILE, projections)
+    (out / EVALUATION_FILE).write_text(json.dumps(record, indent=2) + "\n")
+    (out / REPORT_FILE).write_text(markdown_report([parse_run(record, out)]))
+
+
+# -- Markdown -----------------------------------------------------------------------------------
+def markdown_table(head: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
+    """A Markdown table (no trailing newline): every table hdril prints or writes."""
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def error_cell(mean: float, std: float, digits: int = 2) -> str:
+    """``mean ± std`` in cm; an em dash where the error was not measured (NaN)."""
+    return "—" if math.isnan(mean) else f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def _pct(rate: SuccessRate | None) -> str:
+    if rate is None:
+        return "—"
+    low, high = rate.ci95
+    count = f"{rate.successes}/{rate.trials}"
+    return f"{100 * rate.rate:.0f} % [{100 * low:.0f}, {100 * high:.0f}] ({count})"
+
+
+def comparison_table(runs: Sequence[EvalRun]) -> str:
+    """The paper's table (error per primitive or phase, cm) with success rates, as Markdown."""
+    measured = [r.errors for r in runs if r.errors is not None]
+    if not runs or not measured:
+        return ""
+    names, unit = list(measured[0].names), measured[0].group_by
+    head = ["model", *names, "all", "success (open loop)", "success (re-planned)", "planner acc."]
+    rows = []
+    for r in runs:
+        e = r.errors
+        if e is not None and list(e.names) != names:
+            raise HdrilError(f"{r.label}: its {unit}s differ from the first result's")
+        if e is None:
+            cells = ["—"] * (len(names) + 1)
+        else:
+            cells = [error_cell(m, s) for m, s in zip(e.mean_cm, e.std_cm)]
+            cells.append(error_cell(e.all_mean_cm, e.all_std_cm))
+        acc = r.planner_accuracy
+        cells += [
+            _pct(r.open_loop),
+            _pct(r.replanned),
+            "—" if acc is None else f"{100 * acc:.1f} %",
+        ]
+        rows.append([r.label, *cells])
+    return markdown_table(head, rows) + "\n"
+
+
+def markdown_report(runs: Sequence[EvalRun]) -> str:
+    """``evaluation.md``: the table of ``runs`` on one test file with what it measures."""
+    first = runs[0]
+    unit = first.errors.group_by if first.errors is not None else "primitive"
+    return (
+        f"# Evaluation: {first.task}, {first.num_starts} held-out starts\n\n"
+        f"Trajectory error per {unit}: Euclidean distance of both grippers' positions, mean ± one "
+        "s.d. over predicted ticks, in cm. Success: the task's own check after executing the "
+        "projection with IK, with a 95 % Wilson interval.\n\n"
+        + comparison_table(runs)
+        + "\n"
+        + "\n".join(f"- {r.label}: `{r.command}`" for r in runs)
+        + "\n"
+    )
 
 
 def _study_of(folder: Path) -> str:
@@ -434,18 +584,16 @@ def _members(folder: Path) -> list[Path]:
             dirs = []
             for item in listed:
                 d = _resolve(folder, item, str(comparison), "evaluations")
-                if d is not None and not (d / EVALUATION_FILE).is_file():
+                if d is not None and not is_evaluation_dir(d):
                     # written relative to where reproduce ran; try inside the folder by name
                     d = folder / "eval" / Path(str(item)).name
-                if d is not None and (d / EVALUATION_FILE).is_file():
+                if d is not None and is_evaluation_dir(d):
                     dirs.append(d)
             if dirs:
                 return dirs
     for base in (folder, folder / "eval"):
         if base.is_dir():
-            dirs = sorted(
-                d for d in base.iterdir() if d.is_dir() and (d / EVALUATION_FILE).is_file()
-            )
+            dirs = sorted(d for d in base.iterdir() if d.is_dir() and is_evaluation_dir(d))
             if dirs:
                 return dirs
     return []
@@ -462,7 +610,7 @@ def find_eval_dirs(paths: Iterable[str | Path]) -> list[tuple[Path, str]]:
             raise HdrilError(f"{p}: no such run or folder")
         if not p.is_dir():
             raise HdrilError(f"{p}: not a directory (expected an evaluation directory)")
-        if (p / EVALUATION_FILE).is_file():
+        if is_evaluation_dir(p):
             dirs, study = [p], _study_of(p.resolve().parent)
         else:
             dirs, study = _members(p), _study_of(p)

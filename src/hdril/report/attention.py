@@ -19,6 +19,7 @@ import torch
 from matplotlib.figure import Figure
 
 from hdril.errors import HdrilError
+from hdril.models.catalog import variant_of
 from hdril.models.graph import FeatureGraphAttention
 
 PAPER_THRESHOLD = 0.08  # Fig. 2 draws edges with attention weight above 8 %
@@ -102,7 +103,7 @@ def graph_of(model: Any, primitive: int) -> FeatureGraphAttention:
     net = nets[primitive] if len(nets) > 1 else nets[0]
     graph = getattr(getattr(net, "encoder", None), "graph", None)
     if not isinstance(graph, FeatureGraphAttention):
-        variant = getattr(model, "variant", type(model).__name__)
+        variant = variant_of(model)
         raise HdrilError(f"{variant} has no graph attention (only Int / ResInt / HDR-IL models)")
     return graph
 

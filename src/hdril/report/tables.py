@@ -12,33 +12,42 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from hdril.eval.results import EvalRun, SuccessRate, display_names, group_by_task
+from hdril.eval.results import (
+    EvalRun,
+    SuccessRate,
+    display_names,
+    error_cell,
+    group_by_task,
+    markdown_table,
+)
+from hdril.models.catalog import label
 
 # Appendix Table 2 (table lift, by primitive) and Table 3 (peg-in-hole, by phase), in cm:
-# "name | mean std | mean std | ..." per row.
+# "catalogue name | mean std | mean std | ..." per row; shown under the catalogue's labels.
 _TABLE_2 = """
-GRU-GRU       | 7.03 5.45 | 9.34 6.59 | 2.67 1.66 | 14.20 9.94 | 4.65 2.91 | 1.39 0.39
-Res           | 8.33 5.64 | 9.62 6.69 | 4.44 1.35 | 13.90 7.74 | 5.30 0.75 | 4.94 1.41
-Int           | 7.73 5.20 | 9.66 6.37 | 3.44 1.19 | 12.57 6.91 | 4.23 2.40 | 2.61 0.71
-ResInt        | 3.80 1.89 | 3.28 1.36 | 3.87 1.55 | 13.46 8.09 | 5.72 2.34 | 3.45 0.69
-GRU-GRU Multi | 7.03 5.45 | 9.35 6.59 | 2.68 1.65 | 14.20 9.94 | 4.65 2.92 | 1.40 0.38
-Res Multi     | 3.76 1.63 | 3.59 1.49 | 3.09 1.87 | 13.53 9.62 | 4.08 2.22 | 1.54 0.61
-Int Multi     | 10.99 9.20 | 10.01 8.05 | 3.35 2.34 | 18.04 10.42 | 6.94 4.24 | 20.68 10.78
-HDR-IL        | 2.86 1.51 | 3.29 1.34 | 2.98 1.87 | 12.78 8.71 | 3.73 2.85 | 4.03 0.85
+gru_gru       | 7.03 5.45 | 9.34 6.59 | 2.67 1.66 | 14.20 9.94 | 4.65 2.91 | 1.39 0.39
+res           | 8.33 5.64 | 9.62 6.69 | 4.44 1.35 | 13.90 7.74 | 5.30 0.75 | 4.94 1.41
+int           | 7.73 5.20 | 9.66 6.37 | 3.44 1.19 | 12.57 6.91 | 4.23 2.40 | 2.61 0.71
+resint        | 3.80 1.89 | 3.28 1.36 | 3.87 1.55 | 13.46 8.09 | 5.72 2.34 | 3.45 0.69
+gru_gru_multi | 7.03 5.45 | 9.35 6.59 | 2.68 1.65 | 14.20 9.94 | 4.65 2.92 | 1.40 0.38
+res_multi     | 3.76 1.63 | 3.59 1.49 | 3.09 1.87 | 13.53 9.62 | 4.08 2.22 | 1.54 0.61
+int_multi     | 10.99 9.20 | 10.01 8.05 | 3.35 2.34 | 18.04 10.42 | 6.94 4.24 | 20.68 10.78
+hdr_il        | 2.86 1.51 | 3.29 1.34 | 2.98 1.87 | 12.78 8.71 | 3.73 2.85 | 4.03 0.85
 """
 _TABLE_3 = """
-GRU-GRU | 1.89 1.08 | 2.51 1.22 | 1.79 0.67
-ResInt  | 1.93 0.85 | 1.49 0.86 | 1.18 0.42
-HDR-IL  | 1.45 1.24 | 1.79 1.30 | 1.29 0.66
+gru_gru | 1.89 1.08 | 2.51 1.22 | 1.79 0.67
+resint  | 1.93 0.85 | 1.49 0.86 | 1.18 0.42
+hdr_il  | 1.45 1.24 | 1.79 1.30 | 1.29 0.66
 """
 
 
 def _parse_paper(text: str) -> dict[str, list[tuple[float, float]]]:
+    """The rows of a transcribed table, keyed by the catalogue's label of each name."""
     rows: dict[str, list[tuple[float, float]]] = {}
     for line in text.strip().splitlines():
         name, *cells = (part.strip() for part in line.split("|"))
         pairs = [tuple(float(v) for v in cell.split()) for cell in cells]
-        rows[name] = [(m, s) for m, s in pairs]
+        rows[label(name)] = [(m, s) for m, s in pairs]
     return rows
 
 
@@ -55,7 +64,7 @@ class Cell:
     best: bool = False
 
     def text(self, digits: int = 2) -> str:
-        return f"{self.mean:.{digits}f} ± {self.std:.{digits}f}"
+        return error_cell(self.mean, self.std, digits)
 
 
 @dataclass(frozen=True)
@@ -76,18 +85,17 @@ class ComparisonTable:
 
     def to_markdown(self, digits: int = 2) -> str:
         """A Markdown table, best per column in bold (what the README and notebooks print)."""
-        head = f"| {self.group_by} | " + " | ".join(self.columns) + " |"
-        lines = [head, "|" + "---|" * (len(self.columns) + 1)]
+        rows = []
         for row in self.rows:
-            cells = []
+            cells = [row.name]
             for cell in row.cells:
                 if cell is None:
                     cells.append("—")
                 else:
                     text = cell.text(digits)
                     cells.append(f"**{text}**" if cell.best else text)
-            lines.append(f"| {row.name} | " + " | ".join(cells) + " |")
-        return "\n".join(lines)
+            rows.append(cells)
+        return markdown_table([self.group_by, *self.columns], rows)
 
     def to_records(self) -> list[dict[str, object]]:
         """One flat dict per (row, column): for JSON summaries and wandb tables."""
