@@ -12,7 +12,7 @@ import torch
 from hdril.cli import main as hdril
 from hdril.data.datamodule import DemoDataModule
 from hdril.errors import HdrilError
-from hdril.eval.evaluate import EvaluationRequest, error_table, evaluate
+from hdril.eval.evaluate import EvaluationRequest, default_label, error_table, evaluate
 from hdril.eval.stats import Rate, wilson_interval
 from hdril.training import main as lightning
 
@@ -177,3 +177,15 @@ def test_nan_checkpoint_weights_are_reported(
     torch.save(ckpt, broken)
     with pytest.raises(HdrilError, match="NaN"):
         evaluate(EvaluationRequest(table_lift_test, tmp_path / "nan", checkpoint=broken))
+
+
+def test_default_labels_come_from_the_catalogue() -> None:
+    def model(variant: str) -> object:  # a stand-in: only its class's variant is read
+        return type("Model", (), {"variant": variant})()
+
+    planner = model("planner")
+    assert default_label(None, None) == "expert"
+    assert default_label(model("gru_gru_multi"), None) == "GRU-GRU Multi"  # type: ignore[arg-type]
+    assert default_label(model("resint_multi"), planner) == "HDR-IL"  # type: ignore[arg-type]
+    assert default_label(model("res_multi"), planner) == "Res Multi + planner"  # type: ignore[arg-type]
+    assert default_label(model("mine"), None) == "mine"  # type: ignore[arg-type]

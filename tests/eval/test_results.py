@@ -15,11 +15,14 @@ from hdril.eval.results import (
     comparison_table,
     display_names,
     find_eval_dirs,
+    gif_name,
     load_projections,
     load_run,
     load_runs,
+    markdown_report,
     parse_run,
     wilson_interval,
+    write_evaluation,
 )
 from hdril.eval.stats import Rate
 from hdril.report.tables import comparison_tables, format_rate
@@ -231,3 +234,27 @@ def test_bad_projections(tmp_path: Path) -> None:
         load_run(d)
     with pytest.raises(HdrilError, match="no such projections file"):
         load_projections(tmp_path / "none.npz")
+
+
+def test_writer_and_reader_round_trip(tmp_path: Path) -> None:
+    """What write_evaluation writes, load_run reads back: the same record, arrays and table."""
+    d = fabricate_eval_dir(tmp_path / "made", "x", label="X", variant="res", gifs=0)
+    record = json.loads((d / "evaluation.json").read_text())
+    projections = load_projections(d / "projections.npz")
+    frames = {int(projections.index[0]): [np.zeros((4, 6, 3), np.uint8)] * 2}
+    record["rollouts"][0]["gif"] = gif_name(int(projections.index[0]))
+    out = tmp_path / "written"
+    write_evaluation(out, record, projections, frames)
+    run = load_run(out)
+    assert run.raw == record and run.label == "X" and run.variant == "res"
+    assert run.rollouts[0].gif == out / "rollouts" / f"{int(projections.index[0])}.gif"
+    assert run.rollouts[0].gif.is_file()
+    assert run.projections is not None
+    for key in ("index", "demo", "mean", "std", "primitive", "true_primitive"):
+        np.testing.assert_array_equal(getattr(run.projections, key), getattr(projections, key))
+    assert run.projections.feature_names == projections.feature_names
+    assert (out / "evaluation.md").read_text() == markdown_report([run])
+    assert "| X |" in (out / "evaluation.md").read_text()
+    with pytest.raises(HdrilError, match="schema 1"):
+        write_evaluation(tmp_path / "bad", record | {"schema": 2}, projections)
+    assert not (tmp_path / "bad").exists()  # nothing written for a bad record

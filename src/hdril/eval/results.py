@@ -27,7 +27,7 @@ import numpy as np
 from hdril.errors import HdrilError
 from hdril.eval.stats import wilson_interval
 from hdril.models.catalog import is_reference
-from hdril.run_dirs import Curves, has_curves, load_curves, train_seed
+from hdril.run_dirs import Curves, has_curves, load_curves, seed_name, train_seed
 
 SCHEMA = 1
 EVALUATION_FILE = "evaluation.json"
@@ -171,7 +171,7 @@ class EvalRun:
     @property
     def seed_tag(self) -> str:
         """``seed<k>``: the training seed when the training run is known, else the eval seed."""
-        return f"seed{self.train_seed if self.train_seed is not None else self.seed}"
+        return seed_name(self.train_seed if self.train_seed is not None else self.seed)
 
     @property
     def is_reference(self) -> bool:

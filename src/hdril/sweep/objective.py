@@ -34,7 +34,7 @@ from optuna_integration import PyTorchLightningPruningCallback
 
 from hdril.errors import HdrilError
 from hdril.models.catalog import variant_of
-from hdril.run_dirs import trial_name
+from hdril.run_dirs import CONFIG_FILE, trial_name
 from hdril.sweep import study as S
 from hdril.sweep.space import SearchSpace, config_args, override_args
 
@@ -80,7 +80,7 @@ class TrialMonitor(L.Callback):
         datamodule = getattr(trainer, "datamodule", None)
         meta = getattr(datamodule, "meta", None)
         self.trial.set_user_attr(S.RUN_DIR, str(run_dir))
-        self.trial.set_user_attr(S.CONFIG, str(run_dir / "config.yaml"))
+        self.trial.set_user_attr(S.CONFIG, str(run_dir / CONFIG_FILE))
         self.trial.set_user_attr(S.VARIANT, variant_of(cls))
         if meta is not None:
             self.trial.set_user_attr(S.TASK, meta.task)
