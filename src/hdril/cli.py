@@ -224,7 +224,13 @@ def cmd_plot(args: argparse.Namespace) -> int:
 # -- evaluation -------------------------------------------------------------------------------
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from hdril.eval.evaluate import EvaluationRequest, evaluate
-    from hdril.eval.results import markdown_report, parse_run
+    from hdril.eval.results import (
+        EVALUATION_FILE,
+        PROJECTIONS_FILE,
+        REPORT_FILE,
+        markdown_report,
+        parse_run,
+    )
 
     if args.expert == bool(args.ckpt):
         raise HdrilError("give either --ckpt (a trained model) or --expert")
@@ -253,7 +259,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     )
     result = evaluate(request, overwrite=args.overwrite)
     print(markdown_report([parse_run(result, out)]))
-    print(f"{out}: evaluation.json, evaluation.md, projections.npz")
+    print(f"{out}: {EVALUATION_FILE}, {REPORT_FILE}, {PROJECTIONS_FILE}")
     return 0
 
 
