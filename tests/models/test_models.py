@@ -307,3 +307,26 @@ def test_every_class_has_its_catalogue_name() -> None:
         "int_multi",
         "resint_multi",
     ]
+
+
+def test_a_checkpoint_with_ignored_graph_options_still_loads(
+    table_lift_train: Path, tmp_path: Path
+) -> None:
+    """Before graph options were refused, a GRU-GRU could be trained with gat_heads: 2 (ignored);
+    its checkpoint loads as it was, with a warning."""
+    dm = _data(table_lift_train, V.GruGru)
+    model = V.GruGru(data=dm.spec_dict, **TINY)
+    ckpt = tmp_path / "old.ckpt"
+    torch.save(
+        {
+            "state_dict": model.state_dict(),
+            "hyper_parameters": dict(model.hparams) | {"gat_heads": 2},
+            "pytorch-lightning_version": L.__version__,
+        },
+        ckpt,
+    )
+    with pytest.warns(UserWarning, match="gat_heads=2 would have no effect"):
+        loaded = V.GruGru.load_from_checkpoint(ckpt, weights_only=True)
+    assert loaded.hparams.gat_heads == 2
+    with pytest.raises(HdrilError, match="gat_heads=2"):
+        V.GruGru(data=dm.spec_dict, gat_heads=2, **TINY)  # a new model is still refused

@@ -11,7 +11,10 @@ refuses them instead of silently ignoring them.
 from __future__ import annotations
 
 import inspect
-from collections.abc import Callable, Mapping, Sequence
+import warnings
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from typing import Any, ClassVar, get_args
 
 import lightning as L
@@ -55,6 +58,19 @@ NON_NEGATIVE_OPTIONS = (
     "state_noise",
 )
 CHOICE_OPTIONS: dict[str, Any] = {"fc_activation": Activation, "fc_init": FcInit}
+
+
+# Set while a checkpoint is being loaded: what it was trained with is kept, not re-judged.
+_LOADING: ContextVar[bool] = ContextVar("hdril_loading_checkpoint", default=False)
+
+
+@contextmanager
+def _loading() -> Iterator[None]:
+    token = _LOADING.set(True)
+    try:
+        yield
+    finally:
+        _LOADING.reset(token)
 
 
 def require(ok: bool, message: str) -> None:
@@ -103,6 +119,13 @@ class SpecModule(CheckpointClassMixin, L.LightningModule):
         if "variant" not in cls.__dict__ and name is not None:
             cls.variant = name  # a class of no entry keeps its parent's (a tweaked GruGru)
 
+    @classmethod
+    def load_from_checkpoint(cls, *args: Any, **kwargs: Any) -> Any:  # type: ignore[override]
+        """Lightning's loader; options once accepted and ignored only warn (see
+        :meth:`check_graph_options`)."""
+        with _loading():
+            return super().load_from_checkpoint(*args, **kwargs)
+
     # -- checks ----------------------------------------------------------------------------
     def check_options(self, values: Mapping[str, Any]) -> None:
         """Check the options in ``values`` (an ``__init__``'s locals) that this base knows:
@@ -133,12 +156,16 @@ class SpecModule(CheckpointClassMixin, L.LightningModule):
         if has_graph:
             return
         unused = graph_options_unused(init, values)
-        name = type(self).__name__
-        require(
-            not unused,
-            f"{name} has no graph attention, so {', '.join(unused)} would have no effect; "
-            "remove the gat_* options (or pick an Int / ResInt variant)",
+        if not unused:
+            return
+        message = (
+            f"{type(self).__name__} has no graph attention, so {', '.join(unused)} would have no "
+            "effect; remove the gat_* options (or pick an Int / ResInt variant)"
         )
+        if _LOADING.get():  # a checkpoint trained before these were refused: it loads as it was
+            warnings.warn(message, stacklevel=2)
+            return
+        raise HdrilError(message)
 
     def graph_attention(self) -> FeatureGraphAttention:
         """Graph attention over the state's feature nodes, as the ``gat_*`` options say."""
