@@ -28,6 +28,8 @@ def test_table_2_order_labels_and_families() -> None:
         "resint_multi",
     )  # fmt: skip
     assert [catalog.label(n) for n in catalog.TABLE_2][:4] == ["GRU-GRU", "Res", "Int", "ResInt"]
+    assert catalog.names("multi") == ("gru_gru_multi", "res_multi", "int_multi", "resint_multi")
+    assert "hdr_il" not in catalog.trainable_names() and "ode" in catalog.trainable_names()
     assert catalog.combined_label(("resint_multi", "planner")) == "HDR-IL"
     assert catalog.combined_label(("res_multi", "planner")) is None
     assert "baseline" in catalog.FAMILIES
