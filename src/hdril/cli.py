@@ -7,13 +7,19 @@ one ``hdril: error: ...`` line and exit status 2 (1 for a dataset that fails val
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from hdril.errors import HdrilError
+from hdril.errors import HdrilError, WriteFailed
+from hdril.paths import check_output_path
+
+MAX_PIXELS = 4096  # the tiny renderer aborts the process on frames it cannot allocate
+PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
 
 
 def _load_yaml(path: Path) -> dict[str, Any]:
@@ -93,9 +99,12 @@ def cmd_generate(args: argparse.Namespace) -> int:
         rate = f"{100 * successes / attempts:.1f}%" if attempts else "-"
         progress.update(bar, completed=done, total=total, rate=rate, speed=speed)
 
+    def notice(text: str) -> None:
+        print(f"hdril: note: {text}", file=sys.stderr)
+
     try:
         with progress:
-            result = generate(request, report)
+            result = generate(request, report, notice)
     except KeyboardInterrupt:
         print(
             f"interrupted: {request.out} keeps every demo written so far; run the same "
@@ -179,6 +188,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_merge(args: argparse.Namespace) -> int:
     from hdril.data.merge import merge_datasets
 
+    check_output_path(args.out, "--out", suffixes=(".h5", ".hdf5"))
     meta = merge_datasets(
         [Path(p) for p in args.shards], Path(args.out), allow_incomplete=args.allow_incomplete
     )
@@ -203,6 +213,14 @@ def cmd_render(args: argparse.Namespace) -> int:
     from hdril.data.replay import render_demo
     from hdril.sim.render import Camera
 
+    for option, value in (("--width", args.width), ("--height", args.height)):
+        if not 16 <= value <= MAX_PIXELS:
+            raise HdrilError(f"{option} must be between 16 and {MAX_PIXELS} pixels, got {value}")
+    if not (math.isfinite(args.fps) and 0 < args.fps <= 100):
+        raise HdrilError(f"--fps must be a number in (0, 100], got {args.fps}")
+    out = check_output_path(args.out, "--out", overwrite=True, suffixes=(".gif",))
+    if Path(args.dataset).exists() and out.resolve() == Path(args.dataset).resolve():
+        raise HdrilError(f"--out {out} is the dataset itself; give a .gif path")
     camera = Camera(width=args.width, height=args.height)
     out = render_demo(Path(args.dataset), args.demo, Path(args.out), camera=camera, fps=args.fps)
     print(f"{out}: wrote GIF of demo {args.demo}")
@@ -213,10 +231,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from hdril.data.reader import DemoDataset
     from hdril.report.plots import plot_demo_trajectories
 
+    out = check_output_path(args.out, "--out", overwrite=True, suffixes=PLOT_SUFFIXES)
     ds = DemoDataset(args.dataset)
     demo = ds.demo(args.demo)
     title = f"{ds.meta.task} {ds.meta.split} demo {args.demo} (index {int(demo['index'])})"
-    out = plot_demo_trajectories(ds.meta, demo["states"], Path(args.out), title=title)
+    out = plot_demo_trajectories(ds.meta, demo["states"], out, title=title)
     print(f"{out}: wrote trajectory plot of demo {args.demo}")
     return 0
 
@@ -456,7 +475,19 @@ def _run_lightning(argv: list[str]) -> int:
     return int(lightning_main(argv) or 0)
 
 
+def _report(exc: HdrilError, own_process: bool) -> int:
+    print(f"hdril: error: {exc}", file=sys.stderr)
+    if isinstance(exc, WriteFailed) and own_process:
+        # HDF5 retries the failed buffers while the interpreter shuts down (pages of errors,
+        # sometimes a crash); the committed demos are on disk already, so leave at once.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(2)
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    own_process = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["sweep"]:
         from hdril.sweep.command import default_action
@@ -473,8 +504,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except HdrilError as exc:
-        print(f"hdril: error: {exc}", file=sys.stderr)
-        return 2
+        return _report(exc, own_process)
 
 
 if __name__ == "__main__":

@@ -160,9 +160,9 @@ def test_merge_refuses_shards_of_different_generators(tmp_path: Path):
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"demos": 0}, "--demos must be at least 1"),
-        ({"workers": 0}, "--workers must be at least 1"),
-        ({"seed": -1}, "--seed must be non-negative"),
+        ({"demos": 0}, "--demos must be between 1 and"),
+        ({"workers": 0}, "--workers must be between 1 and"),
+        ({"seed": -1}, "--seed must be between 0 and"),
     ],
 )
 def test_bad_generation_arguments_are_named(tmp_path: Path, kwargs, message) -> None:

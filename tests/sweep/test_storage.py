@@ -11,7 +11,13 @@ from optuna.trial import TrialState
 from hdril.errors import HdrilError
 from hdril.sweep import study as S
 from hdril.sweep.space import parse_space
-from hdril.sweep.storage import default_storage, describe, normalize_url, open_storage
+from hdril.sweep.storage import (
+    default_storage,
+    describe,
+    normalize_url,
+    open_storage,
+    storage_file,
+)
 
 SPACE = {
     "base": "conf/table_lift/gru_gru.yaml",
@@ -41,10 +47,15 @@ def test_storage_urls(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("url", "message"),
     [
-        ("nosuchdb://host/x", "cannot use this database"),
+        ("nosuchdb://host/x", "unknown database kind"),
         ("postgresql+psycopg://user:secret@127.0.0.1:1/x", "cannot use this database"),
-        ("postgresql+nosuchdriver://user:secret@127.0.0.1/x", "cannot use this database"),
+        ("postgresql+nosuchdriver://user:secret@127.0.0.1/x", "unknown database kind"),
+        ("mysql+pymysql://user:secret@127.0.0.1/x", "driver is not installed"),
         ("sqlite:////proc/no/such/dir/x.db", "cannot use this database"),
+        ("sqlite://", "in-memory"),
+        ("sqlite:///:memory:", "in-memory"),
+        ("", "empty"),
+        ("  ", "empty"),
     ],
 )
 def test_bad_storage_is_a_clear_error(url: str, message: str) -> None:
@@ -121,3 +132,16 @@ def test_summary_of_missing_storage_creates_nothing(
     assert main(["sweep", "summary", "--storage", str(tmp_path / "none.db")]) == 2
     assert "no study storage" in capsys.readouterr().err
     assert not (tmp_path / "none.db").exists()
+
+
+@pytest.mark.parametrize("name", ["study.log", "stüdy é.db", "stüdy.log", "plain.db"])
+def test_file_storages_are_found_again_under_the_same_name(tmp_path: Path, name: str) -> None:
+    """Normalising twice is harmless (it used to add a second ``journal:``), and a non-ASCII
+    SQLite path names the same file when read back as a path."""
+    text = str(tmp_path / "deep" / name)
+    url = normalize_url(text)
+    assert normalize_url(url) == url
+    storage = open_storage(url)
+    optuna.create_study(storage=storage, study_name="s")
+    assert storage_file(url) == Path(text) and Path(text).is_file()
+    assert S.study_names(open_storage(normalize_url(url))) == ["s"]

@@ -9,6 +9,7 @@ attempt number, so the same command always produces the same demos, whatever the
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import multiprocessing
 import signal
 import time
@@ -30,6 +31,7 @@ from hdril.data.schema import (
 )
 from hdril.data.writer import DatasetWriter
 from hdril.errors import HdrilError
+from hdril.paths import check_output_path
 from hdril.sim.episode import DemoGenerator, Episode
 from hdril.sim.scene import RigConfig
 from hdril.sim.seeding import demo_seed_value, split_code
@@ -227,10 +229,34 @@ def new_meta(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetMeta:
     )
 
 
+def _remove_unused(path: Path) -> None:
+    """Delete ``path`` for --overwrite, unless another process has it open through HDF5.
+
+    HDF5 holds an flock on every open file (exclusive for a writer, shared for readers), so
+    taking it exclusively proves nobody is using the file; it is held until the unlink.
+    """
+    if path.is_dir():
+        raise HdrilError(f"--out {path} is a directory, not a dataset file")
+    try:
+        with path.open("rb") as handle:
+            try:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise HdrilError(
+                    f"{path} is in use by another process (HDF5 file lock); --overwrite "
+                    "would delete a file that is still being written or read. Wait for it"
+                ) from None
+            path.unlink()
+    except FileNotFoundError:
+        return
+    except PermissionError as exc:
+        raise HdrilError(f"--out {path}: cannot replace it ({exc.strerror})") from None
+
+
 def _open_writer(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetWriter:
     path = request.out
     if path.exists() and request.overwrite:
-        path.unlink()
+        _remove_unused(path)
     if not path.exists():
         return DatasetWriter.create(path, new_meta(request, resolved))
     meta = check_header(path)
@@ -261,6 +287,13 @@ def _open_writer(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetW
 
 
 ProgressFn = Callable[[int, int, int, int], None]  # done, total, attempts, successes
+NoticeFn = Callable[[str], None]
+
+# The limits of what the file format stores (int64 seed and counts, int32 attempts) and of sense.
+MAX_SEED = 2**63 - 1
+MAX_DEMOS = 10_000_000
+MAX_ATTEMPTS = 1_000_000
+MAX_WORKERS = 512
 
 
 def check_request(request: GenerateRequest) -> dict[str, Any]:
@@ -269,22 +302,32 @@ def check_request(request: GenerateRequest) -> dict[str, Any]:
         split_code(request.split)
     except ValueError as exc:
         raise HdrilError(str(exc)) from None
-    if request.demos < 1:
-        raise HdrilError(f"--demos must be at least 1, got {request.demos}")
-    if request.workers < 1:
-        raise HdrilError(f"--workers must be at least 1, got {request.workers}")
-    if request.seed < 0:
-        raise HdrilError(f"--seed must be non-negative, got {request.seed}")
-    if request.max_attempts < 1:
-        raise HdrilError(f"--max-attempts must be at least 1, got {request.max_attempts}")
+    if not 1 <= request.demos <= MAX_DEMOS:
+        raise HdrilError(f"--demos must be between 1 and {MAX_DEMOS}, got {request.demos}")
+    if not 1 <= request.workers <= MAX_WORKERS:
+        raise HdrilError(f"--workers must be between 1 and {MAX_WORKERS}, got {request.workers}")
+    if not 0 <= request.seed <= MAX_SEED:
+        raise HdrilError(f"--seed must be between 0 and {MAX_SEED} (int64), got {request.seed}")
+    if not 1 <= request.max_attempts <= MAX_ATTEMPTS:
+        raise HdrilError(
+            f"--max-attempts must be between 1 and {MAX_ATTEMPTS}, got {request.max_attempts}"
+        )
+    check_output_path(request.out, "--out", overwrite=True)
     try:
         return request.spec.resolved()
     except (TypeError, ValueError) as exc:
         raise HdrilError(f"bad generator configuration: {exc}") from None
 
 
-def generate(request: GenerateRequest, progress: ProgressFn | None = None) -> GenerateResult:
-    """Fill ``request.out`` with the missing demos of its shard; returns what was done."""
+def generate(
+    request: GenerateRequest,
+    progress: ProgressFn | None = None,
+    notice: NoticeFn | None = None,
+) -> GenerateResult:
+    """Fill ``request.out`` with the missing demos of its shard; returns what was done.
+
+    ``notice`` hears adjustments worth telling the user (fewer workers than asked for).
+    """
     resolved = check_request(request)
     start = time.perf_counter()
     with _open_writer(request, resolved) as writer:
@@ -295,6 +338,13 @@ def generate(request: GenerateRequest, progress: ProgressFn | None = None) -> Ge
         attempts0, successes0 = writer.meta.attempts, writer.meta.successes
         if progress:
             progress(done, total, writer.meta.attempts, writer.meta.successes)
+        if 0 < len(missing) < request.workers:
+            if notice:
+                notice(
+                    f"--workers {request.workers}: only {len(missing)} demos are missing, "
+                    f"starting {len(missing)} simulator process(es)"
+                )
+            request = dataclasses.replace(request, workers=len(missing))
         for outcome in _outcomes(request, missing):
             writer.append(demo_record(outcome), outcome.failures)
             done += 1

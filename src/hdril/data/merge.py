@@ -60,10 +60,14 @@ def merge_datasets(
     columns = {f.name: np.concatenate([getattr(a, f.name) for a in arrays]) for f in DEMO_FIELDS}
     tmp = out.with_name(out.name + ".tmp")
     tmp.unlink(missing_ok=True)
-    with DatasetWriter.create(tmp, merged) as writer:
-        for row in order:
-            demo = {name: values[row] for name, values in columns.items()}
-            writer.append(demo, failures_by_index.get(int(index[row]), []))
-        merged = writer.meta
+    try:
+        with DatasetWriter.create(tmp, merged) as writer:
+            for row in order:
+                demo = {name: values[row] for name, values in columns.items()}
+                writer.append(demo, failures_by_index.get(int(index[row]), []))
+            merged = writer.meta
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # only complete merges reach ``out``
+        raise
     tmp.rename(out)
     return merged

@@ -53,6 +53,18 @@ def _open(path: Path) -> Iterator[h5py.File]:
 
 
 def _read_meta(path: Path, handle: h5py.File) -> DatasetMeta:
+    try:
+        return _parse_meta(path, handle)
+    except (OSError, RuntimeError) as exc:  # HDF5 failing to decode its own header
+        raise DatasetError(f"{path}: damaged file header ({_hdf5_reason(exc)})") from None
+
+
+def _hdf5_reason(exc: BaseException) -> str:
+    text = str(exc)
+    return text.split("(", 1)[-1].rstrip(")") if "(" in text else text
+
+
+def _parse_meta(path: Path, handle: h5py.File) -> DatasetMeta:
     attrs = handle.attrs
     if attrs.get("format") != FORMAT_NAME:
         raise DatasetError(f"{path}: an HDF5 file, but not an hdril dataset (no format tag)")
@@ -63,11 +75,35 @@ def _read_meta(path: Path, handle: h5py.File) -> DatasetMeta:
             f"{FORMAT_VERSION}; regenerate it or use a matching hdril"
         )
     try:
-        return meta_from_attrs(attrs)
+        meta = meta_from_attrs(attrs)
     except KeyError as exc:
         raise DatasetError(f"{path}: missing file attribute {exc.args[0]!r}") from None
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, OSError) as exc:
         raise DatasetError(f"{path}: unreadable file attribute ({exc})") from None
+    problem = _count_problem(meta)
+    if problem:
+        raise DatasetError(f"{path}: inconsistent header, {problem}")
+    return meta
+
+
+def _count_problem(meta: DatasetMeta) -> str | None:
+    """What is impossible about the recorded counts, or None."""
+    k, n = tuple(meta.shard) if len(meta.shard) == 2 else (0, 0)
+    if not 1 <= k <= n:
+        return f"shard {list(meta.shard)} is not K/N with 1 <= K <= N"
+    if meta.target_demos < 1:
+        return f"target_demos is {meta.target_demos}"
+    if meta.num_demos < 0 or meta.successes < 0 or meta.attempts < 0:
+        return (
+            f"negative counts ({meta.num_demos} demos, {meta.successes} successes, "
+            f"{meta.attempts} attempts)"
+        )
+    if meta.num_demos > len(meta.planned_indices()):
+        return (
+            f"{meta.num_demos} demos but its share of the {meta.target_demos} planned holds "
+            f"{len(meta.planned_indices())}"
+        )
+    return None
 
 
 def check_header(path: str | Path) -> DatasetMeta:
@@ -127,7 +163,7 @@ class DemoDataset:
                         f"{self.path}: demos/{field.name} has {dataset.shape[0]} rows but "
                         f"num_demos is {n}: truncated or inconsistent file"
                     )
-                data[field.name] = dataset[:n]
+                data[field.name] = _read(self.path, dataset, slice(0, n))
         order = np.argsort(data["index"], kind="stable")
         for name, values in data.items():
             if values.shape[0] == n and n:
@@ -141,27 +177,51 @@ class DemoDataset:
             raise DatasetError(f"{self.path}: no demo {k}; it holds demos 0..{n - 1}")
         with _open(self.path) as handle:
             demos = _group(self.path, handle, "demos")
-            row = int(np.argsort(_dataset(self.path, demos, "index")[:n], kind="stable")[k])
-            return {f.name: _dataset(self.path, demos, f.name)[row] for f in DEMO_FIELDS}
+            indices = _read(self.path, _dataset(self.path, demos, "index"), slice(0, n))
+            row = int(np.argsort(indices, kind="stable")[k])
+            return {
+                f.name: _read(self.path, _dataset(self.path, demos, f.name), row)
+                for f in DEMO_FIELDS
+            }
 
     def failures(self) -> list[tuple[int, int, str]]:
         with _open(self.path) as handle:
             group = _group(self.path, handle, "failures")
             rows = self.meta.attempts - self.meta.successes
-            columns = [_dataset(self.path, group, f.name)[:rows] for f in FAILURE_FIELDS]
+            columns = [
+                _read(self.path, _dataset(self.path, group, f.name), slice(0, rows))
+                for f in FAILURE_FIELDS
+            ]
         reasons = [r.decode() if isinstance(r, bytes) else str(r) for r in columns[2]]
         return list(zip(columns[0].tolist(), columns[1].tolist(), reasons))
 
 
 def _group(path: Path, handle: h5py.File, name: str) -> h5py.Group:
-    group = handle.get(name)
+    try:
+        group = handle.get(name)
+    except (OSError, RuntimeError) as exc:
+        raise DatasetError(f"{path}: damaged group '/{name}' ({_hdf5_reason(exc)})") from None
     if not isinstance(group, h5py.Group):
         raise DatasetError(f"{path}: missing group '/{name}'")
     return group
 
 
+def _read(path: Path, dataset: h5py.Dataset, where: slice | int) -> np.ndarray:
+    """Rows of a dataset; a damaged chunk (checksum, decoding) is a ``DatasetError``."""
+    try:
+        return dataset[where]
+    except (OSError, RuntimeError, ValueError) as exc:
+        reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
+        raise DatasetError(f"{path}: damaged data in {dataset.name} ({reason})") from None
+
+
 def _dataset(path: Path, group: h5py.Group, name: str) -> h5py.Dataset:
-    dataset = group.get(name)
+    try:
+        dataset = group.get(name)
+    except (OSError, RuntimeError) as exc:
+        raise DatasetError(
+            f"{path}: damaged dataset '{group.name}/{name}' ({_hdf5_reason(exc)})"
+        ) from None
     if not isinstance(dataset, h5py.Dataset):
         raise DatasetError(f"{path}: missing dataset '{group.name}/{name}'")
     return dataset
@@ -207,6 +267,11 @@ def validate_dataset(path: str | Path) -> tuple[DatasetMeta, list[str]]:
                     )
     if problems:
         return meta, problems
+    if meta.num_demos < len(meta.planned_indices()):
+        problems.append(
+            f"incomplete: {meta.num_demos} of {len(meta.planned_indices())} planned demos "
+            "(run the same generate command again to finish it)"
+        )
     if meta.successes != meta.num_demos or meta.attempts < meta.successes:
         problems.append(
             f"counts disagree: {meta.num_demos} demos, {meta.successes} successes, "
@@ -216,13 +281,18 @@ def validate_dataset(path: str | Path) -> tuple[DatasetMeta, list[str]]:
         meta.primitive_names
     ):
         problems.append("primitive layout attributes disagree with each other")
-    arrays = dataset.load()
+    try:
+        arrays = dataset.load()
+    except DatasetError as exc:
+        return meta, [*problems, str(exc).removeprefix(f"{dataset.path}: ")]
     problems += _check_arrays(meta, arrays)
     return meta, problems
 
 
 def _check_arrays(meta: DatasetMeta, arrays: DemoArrays) -> list[str]:
     problems: list[str] = []
+    if len(arrays) == 0:
+        return problems
     index = arrays.index
     unique, counts = np.unique(index, return_counts=True)
     if np.any(counts > 1):
@@ -230,14 +300,42 @@ def _check_arrays(meta: DatasetMeta, arrays: DemoArrays) -> list[str]:
     outside = np.setdiff1d(unique, meta.planned_indices())
     if outside.size:
         problems.append(f"demo indices outside this file's share: {outside[:5].tolist()}")
-    finite = np.isfinite(arrays.states).all(axis=(1, 2))
-    if not finite.all():
-        problems.append(f"non-finite states in demos {index[~finite][:5].tolist()}")
-    quats = arrays.states.reshape(len(arrays), meta.num_ticks, -1, 7)[..., 3:]
-    norm_error = np.abs(np.linalg.norm(quats, axis=-1) - 1.0).max(axis=(1, 2), initial=0.0)
-    bad = norm_error > 1e-3
-    if bad.any():
-        problems.append(f"non-unit quaternions in demos {index[bad][:5].tolist()}")
+    for field in DEMO_FIELDS:
+        values = getattr(arrays, field.name)
+        if values.dtype.kind != "f":
+            continue
+        finite = np.isfinite(values.reshape(len(arrays), -1)).all(axis=1)
+        if not finite.all():
+            problems.append(f"non-finite {field.name} in demos {index[~finite][:5].tolist()}")
+    for name, quats in (
+        ("states", arrays.states.reshape(len(arrays), meta.num_ticks, -1, 7)[..., 3:]),
+        ("ik_targets", arrays.ik_targets[..., 3:]),
+    ):
+        with np.errstate(invalid="ignore"):
+            norm = np.linalg.norm(quats.reshape(len(arrays), -1, 4), axis=-1)
+        bad = ~(np.abs(norm - 1.0) <= 1e-3).all(axis=1)
+        if bad.any():
+            problems.append(f"non-unit quaternions in {name} of demos {index[bad][:5].tolist()}")
+    idle = ~arrays.joint_positions.reshape(len(arrays), -1).any(axis=1)
+    if idle.any():
+        problems.append(
+            f"all-zero joint_positions (never written) in demos {index[idle][:5].tolist()}"
+        )
+    from hdril.sim.seeding import demo_seed_value  # validation only; readers stay sim-free
+
+    expected_seeds = np.array(
+        [
+            demo_seed_value(meta.root_seed, meta.split, int(i), int(a)) if i >= 0 and a >= 0 else 0
+            for i, a in zip(index, arrays.attempt)
+        ],
+        dtype=np.uint64,
+    )
+    wrong = expected_seeds != arrays.seed.astype(np.uint64)
+    if wrong.any():
+        problems.append(
+            f"seed, index or attempt damaged (the seed does not follow from them) in demos "
+            f"{index[wrong][:5].tolist()}"
+        )
     expected_primitive = np.repeat(np.arange(len(meta.primitive_ticks)), meta.primitive_ticks)
     wrong = (arrays.primitive != expected_primitive).any(axis=1)
     if wrong.any():

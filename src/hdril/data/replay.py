@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,7 +29,14 @@ def render_demo(
     finally:
         generator.close()
     out.parent.mkdir(parents=True, exist_ok=True)
-    iio.imwrite(out, np.stack(frames), duration=1000.0 / fps, loop=0)
+    # Written beside the target and moved over it: a failure never leaves half a file there.
+    with tempfile.NamedTemporaryFile(dir=out.parent, suffix=".gif", delete=False) as scratch:
+        partial = Path(scratch.name)
+    try:
+        iio.imwrite(partial, np.stack(frames), duration=1000.0 / fps, loop=0, extension=".gif")
+        os.replace(partial, out)
+    finally:
+        partial.unlink(missing_ok=True)
     return out
 
 

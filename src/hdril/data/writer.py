@@ -1,13 +1,20 @@
 """Appends demonstrations to a dataset file one at a time, each append a small commit.
 
-Rows are written first and ``num_demos`` is raised last, then the file is flushed; a process that
-dies mid-append leaves rows past ``num_demos`` that the next ``resume`` trims. So a crash loses at
-most the demos that were not yet appended.
+Rows are written and flushed first and ``num_demos`` is raised last, then the file is flushed
+again; a process that dies mid-append leaves rows past ``num_demos`` that the next ``resume``
+trims. So a crash loses at most the demos that were not yet appended. Each dataset is flushed
+explicitly because HDF5 otherwise writes a dataset's chunks when its handle is released, where a
+failed write (a full disk) is only printed, not raised: the rows would be committed as zeros.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import gc
+import os
+import shutil
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -24,7 +31,13 @@ from hdril.data.schema import (
     meta_from_attrs,
     meta_to_attrs,
 )
-from hdril.errors import DatasetError
+from hdril.errors import DatasetError, WriteFailed
+
+# What an append needs beyond new chunks: metadata, B-tree nodes, failure reasons.
+SPACE_SLACK_BYTES = 256 * 1024
+
+# h5py reports a failed write as OSError or, from a flush or a released handle, RuntimeError.
+WRITE_ERRORS = (OSError, RuntimeError)
 
 STR_DTYPE = h5py.string_dtype()
 
@@ -44,6 +57,7 @@ class DatasetWriter:
         self.path = path
         self._file = handle
         self.meta = meta
+        self._failed = False
 
     # -- opening ---------------------------------------------------------------------------
     @classmethod
@@ -54,6 +68,21 @@ class DatasetWriter:
             handle = h5py.File(path, "x")  # fails if the file exists: nothing is overwritten
         except FileExistsError:
             raise DatasetError(f"{path} already exists; refusing to overwrite it") from None
+        except OSError as exc:
+            raise DatasetError(f"{path}: cannot create the file ({_reason(exc)})") from None
+        try:
+            cls._lay_out(handle, meta)
+        except BaseException as exc:
+            # A half-made file would block the next run as "exists with a different ...".
+            _close_quietly(handle)
+            path.unlink(missing_ok=True)
+            if isinstance(exc, WRITE_ERRORS):
+                raise DatasetError(f"{path}: cannot write the file ({_reason(exc)})") from None
+            raise
+        return cls(path, handle, meta)
+
+    @staticmethod
+    def _lay_out(handle: h5py.File, meta: DatasetMeta) -> None:
         handle.attrs.update(meta_to_attrs(meta))
         dims = meta.dims()
         demos = handle.create_group("demos")
@@ -65,6 +94,7 @@ class DatasetWriter:
                 maxshape=(None, *shape),
                 dtype=_dtype(field),
                 chunks=(16, *shape),
+                fletcher32=True,  # a checksum per chunk: damaged bytes fail loudly on reading
             )
         failures = handle.create_group("failures")
         for field in FAILURE_FIELDS:
@@ -72,7 +102,6 @@ class DatasetWriter:
                 field.name, shape=(0,), maxshape=(None,), dtype=_dtype(field), chunks=(256,)
             )
         handle.flush()
-        return cls(path, handle, meta)
 
     @classmethod
     def resume(cls, path: str | Path) -> DatasetWriter:
@@ -109,37 +138,105 @@ class DatasetWriter:
         demo: Mapping[str, np.ndarray | int],
         failures: Sequence[tuple[int, int, str]] = (),
     ) -> None:
-        """Write one successful demo and the failed attempts that preceded it, then commit."""
+        """Write one successful demo and the failed attempts that preceded it, then commit.
+
+        Raises ``DatasetError`` if the rows cannot be written (e.g. the disk is full); the file
+        then still holds exactly the demos committed before, and the writer refuses more.
+        """
+        if self._failed:
+            raise DatasetError(f"{self.path}: an earlier write failed; reopen the file to resume")
         n = self.meta.num_demos
-        demos = self._file["demos"]
-        for field in DEMO_FIELDS:
-            dataset = demos[field.name]
-            dataset.resize(n + 1, axis=0)
-            dataset[n] = demo[field.name]
-        f = self.meta.attempts - self.meta.successes
-        if failures:
-            group = self._file["failures"]
-            for column, field in enumerate(FAILURE_FIELDS):
-                dataset = group[field.name]
-                dataset.resize(f + len(failures), axis=0)
-                dataset[f:] = [row[column] for row in failures]
+        self._check_space(n)
+        handles: list[h5py.Group | h5py.Dataset] = []
+        try:
+            self._write_rows(n, demo, failures, handles)
+            for handle in handles:
+                if isinstance(handle, h5py.Dataset):
+                    handle.flush()
+            self._file.flush()
+            attrs = self._file.attrs
+            attrs["attempts"] = self.meta.attempts + len(failures) + 1
+            attrs["successes"] = self.meta.successes + 1
+            attrs["num_demos"] = n + 1  # the commit marker, written last
+            self._file.flush()
+        except WRITE_ERRORS as exc:
+            self._failed = True
+            raise WriteFailed(
+                f"{self.path}: writing demo {int(demo['index'])} failed ({_reason(exc)}); the "
+                f"file keeps its {n} complete demos; free space and run the same command to "
+                "finish it"
+            ) from None
+        finally:
+            handles.clear()
         self._set_meta(
             num_demos=n + 1,
             attempts=self.meta.attempts + len(failures) + 1,
             successes=self.meta.successes + 1,
         )
-        attrs = self._file.attrs
-        attrs["attempts"] = self.meta.attempts
-        attrs["successes"] = self.meta.successes
-        attrs["num_demos"] = self.meta.num_demos  # the commit marker, written last
-        self._file.flush()
+
+    def _write_rows(
+        self,
+        n: int,
+        demo: Mapping[str, np.ndarray | int],
+        failures: Sequence[tuple[int, int, str]],
+        handles: list[h5py.Group | h5py.Dataset],
+    ) -> None:
+        demos = self._file["demos"]
+        handles.append(demos)
+        for field in DEMO_FIELDS:
+            dataset = demos[field.name]
+            handles.append(dataset)
+            dataset.resize(n + 1, axis=0)
+            dataset[n] = demo[field.name]
+        f = self.meta.attempts - self.meta.successes
+        if failures:
+            group = self._file["failures"]
+            handles.append(group)
+            for column, field in enumerate(FAILURE_FIELDS):
+                dataset = group[field.name]
+                handles.append(dataset)
+                dataset.resize(f + len(failures), axis=0)
+                dataset[f:] = [row[column] for row in failures]
+
+    def _check_space(self, n: int) -> None:
+        """Refuse an append the disk cannot hold, before HDF5 is left with a failed write.
+
+        A demo that starts a new chunk needs a whole chunk of every field; the others rewrite
+        chunks already allocated. The slack covers the metadata and failure reasons.
+        """
+        demos = self._file["demos"]
+        needed = SPACE_SLACK_BYTES
+        for field in DEMO_FIELDS:
+            dataset = demos[field.name]
+            rows = dataset.chunks[0]
+            if n % rows == 0:
+                row_items = int(np.prod(dataset.shape[1:], dtype=np.int64))
+                needed += rows * row_items * dataset.dtype.itemsize
+        free = shutil.disk_usage(self.path.parent).free
+        if free < needed:
+            raise WriteFailed(
+                f"{self.path}: only {free / 1e6:.2f} MB free on its disk, demo {n + 1} needs "
+                f"about {needed / 1e6:.2f} MB; the file keeps its {n} complete demos; free "
+                "space and run the same command to finish it"
+            )
+
+    def _abandon(self) -> None:
+        """Close after a failed write without HDF5 retrying it later, at interpreter exit."""
+        _close_quietly(self._file)
 
     def _set_meta(self, **changes: int) -> None:
         self.meta = dataclasses.replace(self.meta, **changes)
 
     def close(self) -> None:
-        if self._file.id.valid:
+        if not self._file.id.valid:
+            return
+        if self._failed:
+            self._abandon()
+            return
+        try:
             self._file.close()
+        except WRITE_ERRORS as exc:
+            raise DatasetError(f"{self.path}: closing the file failed ({_reason(exc)})") from None
 
     def __enter__(self) -> DatasetWriter:
         return self
@@ -151,3 +248,27 @@ class DatasetWriter:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def _reason(exc: BaseException) -> str:
+    """The useful part of an HDF5 error: 'No space left on device' rather than its whole dump."""
+    text = str(exc)
+    if "error message = '" in text:
+        return text.split("error message = '", 1)[1].split("'", 1)[0]
+    errno = getattr(exc, "errno", None)
+    if errno:
+        return os.strerror(errno)
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _close_quietly(handle: h5py.File) -> None:
+    """Close a file whose buffered writes failed: HDF5 retries each one as its objects are
+    released and h5py prints every failure; the caller has reported the error once already."""
+    previous = sys.unraisablehook
+    sys.unraisablehook = lambda _: None
+    try:
+        with contextlib.suppress(*WRITE_ERRORS):
+            handle.close()
+        gc.collect()
+    finally:
+        sys.unraisablehook = previous

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 from hdril.errors import HdrilError
@@ -87,13 +86,15 @@ def _print_summary(study: Any) -> None:
 
 
 def _load(args: argparse.Namespace) -> Any:
-    from hdril.sweep.storage import default_storage, normalize_url, open_storage
+    from hdril.sweep.storage import default_storage, normalize_url, open_storage, storage_file
     from hdril.sweep.study import load_existing
 
-    url = normalize_url(args.storage or default_storage(args.run_root))
-    for prefix in ("sqlite:///", "journal:"):
-        if url.startswith(prefix) and not Path(url.removeprefix(prefix)).is_file():
-            raise HdrilError(f"no study storage at {url.removeprefix(prefix)} (pass --storage)")
+    url = normalize_url(
+        args.storage if args.storage is not None else default_storage(args.run_root)
+    )
+    local = storage_file(url)
+    if local is not None and not local.is_file():
+        raise HdrilError(f"no study storage at {local} (pass --storage)")
     return load_existing(open_storage(url, heartbeat=False), args.study, url)
 
 

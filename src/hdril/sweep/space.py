@@ -277,6 +277,13 @@ def _check_reserved(keys: Sequence[str], where: str) -> None:
             )
 
 
+# What the dynamics models and the planner log (hdril.models.base, hdril.models.planner); a
+# misspelt name would otherwise surface only after the first trial's first validation epoch.
+LOGGED_METRIC = re.compile(
+    r"(train|val)/(loss|recon|free_mse|accuracy)|val/err_cm(_std|_phase|_phase_std)?/\w+"
+)
+
+
 def parse_space(data: Any, source: str) -> SearchSpace:
     """Check a loaded space file's structure and ranges (not yet its keys: see below)."""
     if not isinstance(data, Mapping):
@@ -293,6 +300,11 @@ def parse_space(data: Any, source: str) -> SearchSpace:
     metric = data.get("metric", "val/err_cm/all")
     if not isinstance(metric, str) or not metric:
         raise HdrilError(f"{source}: 'metric' must be a logged metric name such as val/loss")
+    if not LOGGED_METRIC.fullmatch(metric):
+        raise HdrilError(
+            f"{source}: metric {metric!r} is not one the models log; e.g. val/err_cm/all, "
+            "val/loss, val/err_cm/<primitive>, val/accuracy (planner)"
+        )
     direction = data.get("direction", "minimize")
     if direction not in ("minimize", "maximize"):
         raise HdrilError(f"{source}: 'direction' must be minimize or maximize, got {direction!r}")

@@ -41,7 +41,9 @@ def normalize_url(text: str) -> str:
     """A ``--storage`` value as a SQLAlchemy URL, or ``journal:<path>`` for a journal file."""
     text = text.strip()
     if not text:
-        raise HdrilError("--storage is empty")
+        raise HdrilError("--storage is empty; give a URL or a .db/.log file")
+    if text.startswith("journal:"):
+        return text  # already normalised: the path itself may contain anything
     if "://" not in text:
         path = Path(text)
         if path.suffix in _SQLITE_SUFFIXES:
@@ -52,18 +54,49 @@ def normalize_url(text: str) -> str:
             f"--storage {text}: not a URL (e.g. sqlite:///runs/sweeps/optuna.db, "
             "postgresql+psycopg://user:pass@host/db) nor a .db/.sqlite or .log/.journal file"
         )
-    if text.startswith("journal:"):
-        return text
     from sqlalchemy.engine import make_url
-    from sqlalchemy.exc import ArgumentError
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
 
     try:
         url = make_url(text)
     except ArgumentError as exc:
         raise HdrilError(f"--storage: not a valid database URL ({exc})") from None
+    if url.get_backend_name() == "sqlite":
+        if not url.database or url.database == ":memory:":
+            raise HdrilError(
+                f"--storage {text}: an in-memory SQLite database is private to one process and "
+                "lost at exit; give a file, e.g. sqlite:///runs/sweeps/optuna.db"
+            )
+        # Kept as text: rendering would percent-encode a non-ASCII path, which then names
+        # another file in every check that reads the URL back as a path.
+        return f"sqlite:///{url.database}"
     if url.drivername == "postgresql" and importlib.util.find_spec("psycopg2") is None:
         url = url.set(drivername="postgresql+psycopg")
+    try:
+        dialect = url.get_dialect()
+    except NoSuchModuleError:
+        raise HdrilError(
+            f"--storage: unknown database kind {url.drivername!r} (SQLAlchemy has no such "
+            "dialect); e.g. sqlite:///FILE.db or postgresql+psycopg://user:pass@host/db"
+        ) from None
+    try:
+        dialect.import_dbapi()
+    except ImportError as exc:
+        hint = " (pip install 'hdril[postgres]')" if url.get_backend_name() == "postgresql" else ""
+        raise HdrilError(
+            f"--storage: the {url.drivername} driver is not installed "
+            f"({getattr(exc, 'name', None) or exc}){hint}"
+        ) from None
     return url.render_as_string(hide_password=False)
+
+
+def storage_file(url: str) -> Path | None:
+    """The local file behind a normalised SQLite or journal URL (None for a server)."""
+    if url.startswith("journal:"):
+        return Path(url.removeprefix("journal:"))
+    if url.startswith("sqlite:///"):
+        return Path(url.removeprefix("sqlite:///"))
+    return None
 
 
 def describe(url: str) -> str:

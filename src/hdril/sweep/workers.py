@@ -48,7 +48,9 @@ class SweepRequest:
 
     @property
     def storage_url(self) -> str:
-        return normalize_url(self.storage or default_storage(self.run_root))
+        return normalize_url(
+            self.storage if self.storage is not None else default_storage(self.run_root)
+        )
 
 
 @dataclass(frozen=True)
