@@ -19,6 +19,10 @@ from hdril.errors import HdrilError, WriteFailed
 from hdril.paths import check_output_path
 
 MAX_PIXELS = 4096  # the tiny renderer aborts the process on frames it cannot allocate
+ALLOW_HELP = (
+    "also load checkpoints of this model class (pkg.mod.Class or pkg.mod.*) that is not "
+    "hdril's own; only for files you trust (also: HDRIL_ALLOW_CLASS)"
+)
 PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
 
 
@@ -243,7 +247,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
 # -- evaluation -------------------------------------------------------------------------------
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from hdril.eval.evaluate import EvaluationRequest, evaluate, markdown_report
+    from hdril.models.loading import allow_classes
 
+    allow_classes(args.allow_class)
     if args.expert == bool(args.ckpt):
         raise HdrilError("give either --ckpt (a trained model) or --expert")
     ckpt = Path(args.ckpt) if args.ckpt else None
@@ -310,8 +316,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 # -- report -----------------------------------------------------------------------------------
 def cmd_report(args: argparse.Namespace) -> int:
+    from hdril.models.loading import allow_classes
     from hdril.report.dashboard import ReportOptions, write_report
     from hdril.report.runs import load_runs
+
+    allow_classes(args.allow_class)
 
     runs = load_runs(args.runs, study=args.study)
     options = ReportOptions(
@@ -418,6 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
     rpt.add_argument("--no-attention", action="store_true", help="skip loading checkpoints")
     rpt.add_argument("--max-gifs", type=int, default=6, help="rollout GIFs embedded per run")
     rpt.add_argument("--demo", type=int, default=0, help="test demo of the trajectory plots")
+    rpt.add_argument("--allow-class", action="append", default=[], metavar="CLASS", help=ALLOW_HELP)
     rpt.set_defaults(func=cmd_report)
 
     e = sub.add_parser(
@@ -437,6 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--gifs", type=int, default=0, help="render the first N rollouts as GIFs")
     e.add_argument("--max-starts", type=int, help="evaluate only the first N test starts")
     e.add_argument("--overwrite", action="store_true", help="replace an existing evaluation")
+    e.add_argument("--allow-class", action="append", default=[], metavar="CLASS", help=ALLOW_HELP)
     e.set_defaults(func=cmd_evaluate)
 
     rp = sub.add_parser(

@@ -4,11 +4,20 @@ Evaluation, reports and sweeps are handed checkpoint files; the class that wrote
 it (``hdril_class``, written by :class:`CheckpointClassMixin`), so callers never have to repeat
 the variant. Checkpoints from before that field fall back to the ``model.class_path`` of the
 run's ``config.yaml`` next to the ``checkpoints/`` folder.
+
+That stored name comes from the file, so it is checked before anything is imported: only
+classes in hdril's own modules load, plus those a user names explicitly (``--allow-class`` of
+``hdril evaluate`` / ``hdril report``, or the ``HDRIL_ALLOW_CLASS`` environment variable, a
+comma-separated list of class paths or ``package.module.*`` prefixes). A crafted checkpoint can
+therefore not make hdril import an arbitrary installed module.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
+import re
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +27,42 @@ import torch
 from hdril.errors import HdrilError
 
 CLASS_KEY = "hdril_class"
+ALLOW_ENV = "HDRIL_ALLOW_CLASS"
+_CLASS_PATH = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)+")
+_allowed: set[str] = set()
+
+
+def allow_classes(patterns: Iterable[str]) -> None:
+    """Also load checkpoints of these classes (``pkg.mod.Class``) or modules (``pkg.mod.*``)."""
+    for pattern in patterns:
+        pattern = pattern.strip()
+        bare = pattern.removesuffix(".*")
+        if not _CLASS_PATH.fullmatch(bare) and not (pattern.endswith(".*") and bare.isidentifier()):
+            raise HdrilError(
+                f"--allow-class {pattern!r}: expected a class path like mypkg.models.MyModel "
+                "or a module prefix like mypkg.models.*"
+            )
+        _allowed.add(pattern)
+
+
+def _allowed_patterns() -> set[str]:
+    from_env = {p.strip() for p in os.environ.get(ALLOW_ENV, "").split(",") if p.strip()}
+    return _allowed | from_env
+
+
+def is_allowed(class_path: str) -> bool:
+    """Whether a stored class name may be imported: hdril's own, or explicitly allowed."""
+    if not _CLASS_PATH.fullmatch(class_path):
+        return False
+    if class_path.startswith("hdril."):
+        return True
+    for pattern in _allowed_patterns():
+        if pattern.endswith(".*"):
+            if class_path.startswith(pattern[:-1]):
+                return True
+        elif class_path == pattern:
+            return True
+    return False
 
 
 class CheckpointClassMixin:
@@ -40,20 +85,29 @@ def _class_from_config(path: Path) -> str | None:
         return None
     import yaml
 
-    data = yaml.safe_load(config.read_text()) or {}
-    model = data.get("model") or {}
+    try:
+        data = yaml.safe_load(config.read_text()) or {}
+    except (yaml.YAMLError, OSError, UnicodeDecodeError) as exc:
+        raise HdrilError(f"{config}: unreadable run config ({exc})") from None
+    model = data.get("model") if isinstance(data, dict) else None
     return model.get("class_path") if isinstance(model, dict) else None
 
 
-def _import(class_path: str) -> type[L.LightningModule]:
+def _import(class_path: str, source: Path) -> type[L.LightningModule]:
+    if not isinstance(class_path, str) or not is_allowed(class_path):
+        raise HdrilError(
+            f"{source}: names model class {str(class_path)[:200]!r}, which is not one of "
+            f"hdril's; refusing to import it (allow your own with --allow-class CLASS or "
+            f"{ALLOW_ENV}=CLASS if you trust the file)"
+        )
     module_name, _, name = class_path.rpartition(".")
     try:
         cls = getattr(importlib.import_module(module_name), name)
     except (ImportError, AttributeError, ValueError):
-        message = f"checkpoint names class {class_path!r}, which cannot be imported"
+        message = f"{source}: names class {class_path!r}, which cannot be imported"
         raise HdrilError(message) from None
     if not (isinstance(cls, type) and issubclass(cls, L.LightningModule)):
-        raise HdrilError(f"checkpoint names {class_path!r}, which is not a LightningModule")
+        raise HdrilError(f"{source}: names {class_path!r}, which is not a LightningModule")
     return cls
 
 
@@ -67,19 +121,27 @@ def checkpoint_class(path: str | Path) -> type[L.LightningModule]:
     except Exception as exc:  # torch raises several types for truncated or foreign files
         why = f"{type(exc).__name__}: {exc}"
         raise HdrilError(f"{path}: not a readable checkpoint ({why})") from None
-    class_path = ckpt.get(CLASS_KEY) if isinstance(ckpt, dict) else None
-    class_path = class_path or _class_from_config(path)
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
+        raise HdrilError(f"{path}: not a Lightning checkpoint (no state_dict)")
+    class_path = ckpt.get(CLASS_KEY)
+    source = path
+    if not class_path:
+        class_path, source = _class_from_config(path), run_of(path) / "config.yaml"
     if not class_path:
         raise HdrilError(
             f"{path}: the checkpoint does not say which model wrote it and no config.yaml "
             "with model.class_path lies beside its run"
         )
-    return _import(class_path)
+    return _import(class_path, source)
 
 
 def load_checkpoint(path: str | Path) -> L.LightningModule:
     """The model of checkpoint ``path``, on the CPU, in eval mode."""
     cls = checkpoint_class(path)
-    model = cls.load_from_checkpoint(Path(path), map_location="cpu", weights_only=True)
+    try:
+        model = cls.load_from_checkpoint(Path(path), map_location="cpu", weights_only=True)
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise HdrilError(f"{path}: cannot restore {cls.__name__} from it ({reason})") from None
     model.eval()
     return model

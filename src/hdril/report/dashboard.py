@@ -99,7 +99,11 @@ def compute_attention(
             notes.append(f"{name}: same dynamics checkpoint as {drawn[key]}, attention shown once")
             continue
         drawn[key] = name
-        model = load_checkpoint(run.checkpoint)
+        try:
+            model = load_checkpoint(run.checkpoint)
+        except HdrilError as exc:  # e.g. a class hdril does not trust: skip its picture only
+            notes.append(f"{name}: no attention picture ({exc})")
+            continue
         spec = getattr(model, "spec", None)
         if spec is None:
             continue
