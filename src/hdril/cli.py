@@ -1,4 +1,4 @@
-"""The ``hdril`` command: data generation, dataset tools and pictures.
+"""The hdril command: data, training, evaluation, sweeps and reports for HDR-IL.
 
 Each sub-command is a thin layer over a library function; errors in the user's input surface as
 one ``hdril: error: ...`` line and exit status 2 (1 for a dataset that fails validation).
@@ -13,7 +13,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from hdril.errors import HdrilError, WriteFailed
 from hdril.paths import check_output_path
@@ -44,6 +44,14 @@ def _load_yaml(path: Path) -> dict[str, Any]:
 
 
 # -- generate ---------------------------------------------------------------------------------
+class OneLineErrorParser(argparse.ArgumentParser):
+    """A usage mistake is one line naming it and where to look, not the whole usage text."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def cmd_generate(args: argparse.Namespace) -> int:
     from rich.progress import (
         BarColumn,
@@ -266,6 +274,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         out = run / name
     else:
         raise HdrilError("--expert needs --out (there is no run directory to write into)")
+    check_output_path(out, "--out", directory=True)
+    if ckpt is not None and not ckpt.is_file():
+        raise HdrilError(f"--ckpt {ckpt}: no such checkpoint file")
+    if args.planner and not Path(args.planner).is_file():
+        raise HdrilError(f"--planner {args.planner}: no such checkpoint file")
     request = EvaluationRequest(
         test_path=Path(args.test),
         out=out,
@@ -280,7 +293,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         max_starts=args.max_starts,
         task=args.task,
     )
-    result = evaluate(request, overwrite=args.overwrite)
+    request.check()
+    with _stage_bars(quiet=args.quiet) as progress:
+        result = evaluate(request, overwrite=args.overwrite, progress=progress)
     print(markdown_report([result]))
     print(f"{out}: evaluation.json, evaluation.md, projections.npz")
     return 0
@@ -300,6 +315,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         task=args.task,
         scale=args.scale,
         out=out,
+        conf_dir=Path(args.conf_dir) if args.conf_dir else None,
         data_dir=Path(args.data_dir) if args.data_dir else None,
         seed=args.seed,
         workers=args.workers,
@@ -310,8 +326,61 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         extra_fit_args=tuple(args.fit_arg),
         budgets=budgets,
     )
-    Reproduction(request).run()
+    request.check()
+    from rich.progress import Progress
+
+    with Progress(*_bar_columns(), disable=args.quiet, transient=False) as progress:
+        bar = progress.add_task("reproduce", total=None)
+
+        def step(done: int, total: int, label: str) -> None:
+            progress.update(bar, completed=done, total=total, description=f"reproduce: {label}")
+
+        Reproduction(request, say=progress.console.print, step=step).run()
     return 0
+
+
+def _bar_columns() -> tuple:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    return (
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    )
+
+
+class _stage_bars:
+    """One progress bar per evaluation stage (projections, rollouts...), with ETA, on stderr."""
+
+    def __init__(self, quiet: bool) -> None:
+        from rich.console import Console
+        from rich.progress import Progress
+
+        self._progress = Progress(
+            *_bar_columns(), disable=quiet, transient=False, console=Console(stderr=True)
+        )
+        self._bars: dict[str, Any] = {}
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if stage not in self._bars:
+            self._bars[stage] = self._progress.add_task(stage, total=total)
+        self._progress.update(self._bars[stage], completed=done, total=total)
+
+    def __enter__(self) -> _stage_bars:
+        self._progress.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._progress.__exit__(*exc)
 
 
 # -- report -----------------------------------------------------------------------------------
@@ -353,13 +422,16 @@ def build_parser() -> argparse.ArgumentParser:
     from hdril.sim.seeding import SPLITS
     from hdril.sim.tasks import TASKS
 
-    parser = argparse.ArgumentParser(
+    parser = OneLineErrorParser(
         prog="hdril",
         description=__doc__.splitlines()[0],
-        epilog="Training: hdril fit|validate|test|predict -c CONFIG.yaml (LightningCLI).",
+        epilog="hdril COMMAND --help describes each command; fit/validate/test/predict take "
+        "LightningCLI's options (-c CONFIG.yaml, --trainer.*, --model.*, --data.*).",
     )
     parser.add_argument("--version", action="version", version=f"hdril {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, text in LIGHTNING_HELP.items():
+        sub.add_parser(name, help=text, add_help=False)  # listed here; LightningCLI parses them
 
     g = sub.add_parser("generate", help="simulate seeded expert demonstrations into a dataset")
     g.add_argument("--task", required=True, choices=sorted(TASKS))
@@ -447,6 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--gifs", type=int, default=0, help="render the first N rollouts as GIFs")
     e.add_argument("--max-starts", type=int, help="evaluate only the first N test starts")
     e.add_argument("--overwrite", action="store_true", help="replace an existing evaluation")
+    e.add_argument("--quiet", action="store_true", help="no progress bars")
     e.add_argument("--allow-class", action="append", default=[], metavar="CLASS", help=ALLOW_HELP)
     e.set_defaults(func=cmd_evaluate)
 
@@ -465,6 +538,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--gifs", type=int, default=1, help="rollout GIFs per variant")
     rp.add_argument("--fit-arg", action="append", default=[], help="extra hdril fit argument")
     rp.add_argument(
+        "--conf-dir", help="variant configs to use (default: ./conf, else the installed copy)"
+    )
+    rp.add_argument("--quiet", action="store_true", help="no progress bar")
+    rp.add_argument(
         "--budget",
         action="append",
         default=[],
@@ -475,7 +552,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-LIGHTNING_COMMANDS = ("fit", "validate", "test", "predict")
+LIGHTNING_HELP = {
+    "fit": "train a model: hdril fit -c conf/<task>/<variant>.yaml (LightningCLI)",
+    "validate": "validation metrics of a checkpoint (--ckpt_path)",
+    "test": "test-set errors per primitive of a checkpoint (--ckpt_path)",
+    "predict": "predicted trajectories of a checkpoint into the run directory",
+}
+LIGHTNING_COMMANDS = tuple(LIGHTNING_HELP)
 
 
 def _run_lightning(argv: list[str]) -> int:

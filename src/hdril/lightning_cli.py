@@ -20,7 +20,7 @@ import os
 import sys
 import warnings
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NoReturn
 
 import torch
 from lightning.pytorch import LightningModule, Trainer
@@ -31,11 +31,67 @@ from lightning.pytorch.utilities.rank_zero import rank_zero_info, rank_zero_warn
 
 from hdril.data.datamodule import DemoDataModule
 from hdril.errors import HdrilError
-from hdril.models.loading import run_of
+from hdril.models.loading import read_checkpoint, run_of
 
 LogTo = Literal["csv", "tensorboard", "wandb"]
 _RUN_DIR_ENV = "HDRIL_RUN_DIR"
 _CKPT_ENV = "HDRIL_CKPT_PATH"
+MAX_SEED = 2**32 - 1  # numpy's and Lightning's seed range
+# (kept, original) names of a resumed run's metrics.csv, to undo the rename if the run fails
+_renamed_metrics: list[tuple[Path, Path]] = []
+
+
+class HdrilArgumentParser(LightningArgumentParser):
+    """Reports a mistyped option in one line instead of the whole schema's usage (~700 lines)."""
+
+    def error(self, message: str, ex: Exception | None = None) -> NoReturn:
+        if not self.exit_on_error or os.environ.get("JSONARGPARSE_DEBUG"):
+            super().error(message, ex)
+        parser = getattr(ex, "subcommand_parser", None) or self
+        prog = parser.prog.replace(" [options]", "")
+        line = " ".join(message.split())
+        if len(line) > 400:
+            line = line[:400] + " ..."
+        print(f"{prog}: error: {line} (see {prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
+class FiniteGuard(Callback):
+    """Stops a run whose loss or logged metrics turn NaN/inf: a diverged model must not end
+    with exit status 0 and a ``best.ckpt``, nor a test with NaN errors."""
+
+    def on_train_batch_end(
+        self, trainer: Trainer, pl_module: LightningModule, outputs: Any, batch: Any, index: int
+    ) -> None:
+        loss = outputs.get("loss") if isinstance(outputs, dict) else outputs
+        if isinstance(loss, torch.Tensor) and not torch.isfinite(loss).all():
+            raise HdrilError(
+                f"training loss is {loss.item()} at epoch {trainer.current_epoch}, step "
+                f"{trainer.global_step}: the run diverged (lower the learning rate, or clip "
+                "gradients with --trainer.gradient_clip_val); stopped"
+            )
+
+    def _check_metrics(self, trainer: Trainer, stage: str) -> None:
+        if trainer.sanity_checking:
+            return
+        bad = sorted(
+            name
+            for name, value in trainer.callback_metrics.items()
+            if name.startswith(f"{stage}/")
+            and isinstance(value, torch.Tensor)
+            and not torch.isfinite(value).all()
+        )
+        if bad:
+            raise HdrilError(
+                f"{stage} metrics are NaN or infinite ({', '.join(bad[:4])}"
+                f"{', ...' if len(bad) > 4 else ''}): a diverged model or bad data; stopped"
+            )
+
+    def on_validation_epoch_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        self._check_metrics(trainer, "val")
+
+    def on_test_epoch_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        self._check_metrics(trainer, "test")
 
 
 def _is_launched_child() -> bool:
@@ -157,6 +213,21 @@ class HdrilCLI(LightningCLI):
             }
         )
 
+    def parse_arguments(self, parser: LightningArgumentParser, args: Any) -> None:
+        """Parse, then check what Lightning would otherwise trip over with a traceback before
+        hdril sees it: the seed's range and a checkpoint file it reads hyperparameters from."""
+        super().parse_arguments(parser, args)
+        subcommand = self.config.get("subcommand")
+        cfg = self.config[subcommand] if subcommand else self.config
+        seed = cfg.get("seed_everything")
+        if isinstance(seed, int) and not isinstance(seed, bool) and not 0 <= seed <= MAX_SEED:
+            raise HdrilError(f"--seed_everything must be between 0 and {MAX_SEED}, got {seed}")
+        ckpt = cfg.get("ckpt_path")
+        if ckpt and ckpt not in ("last", "best", "hpc", "registry"):
+            read_checkpoint(ckpt)  # missing, truncated or foreign: one line
+        trainer = cfg.get("trainer")
+        _check_logger_packages(trainer.get("logger") if trainer else None, cfg.get("log_to"))
+
     def instantiate_classes(self) -> None:
         try:
             super().instantiate_classes()
@@ -188,6 +259,8 @@ class HdrilCLI(LightningCLI):
             ckpt_path = Path(ckpt)
             if not ckpt_path.is_file():
                 raise HdrilError(f"--ckpt_path {ckpt}: no such checkpoint file")
+        if ckpt_path is not None:
+            read_checkpoint(ckpt_path)  # "last"/"best" resolved: truncated or foreign, one line
         if subcommand == "fit":
             if ckpt_path is not None:
                 run_dir = run_of(ckpt_path)
@@ -234,6 +307,42 @@ class HdrilCLI(LightningCLI):
                 )
         return loggers
 
+    def _placed_loggers(self, configured: Any, cfg: Any, log_dir: Path) -> list[Logger]:
+        """The ``trainer.logger`` list (e.g. ``-c conf/logger/tensorboard.yaml``), built again
+        with the run directory filled in wherever the config leaves the location at its
+        default, so every logger writes next to the run's checkpoints."""
+        from jsonargparse import Namespace
+
+        task = self.datamodule.meta.task
+        variant = getattr(type(self.model), "variant", type(self.model).__name__.lower())
+        specs = configured if isinstance(configured, list) else [configured]
+        loggers: list[Logger] = []
+        for spec in specs:
+            if not isinstance(spec, Namespace | dict) or "class_path" not in spec:
+                loggers.append(spec)  # already a Logger object (a programmatic default)
+                continue
+            cls = _import_logger(str(spec["class_path"]))
+            init = spec.get("init_args") or {}
+            init = dict(init.as_dict() if isinstance(init, Namespace) else init)
+            extra = spec.get("dict_kwargs") or {}
+            init |= dict(extra.as_dict() if isinstance(extra, Namespace) else extra)
+            if issubclass(cls, CSVLogger | TensorBoardLogger):
+                if init.get("save_dir") in (None, "", "."):
+                    init["save_dir"] = str(log_dir.parent)
+                    if init.get("name") in (None, "lightning_logs"):
+                        init["name"] = ""
+                    if init.get("version") is None:
+                        init["version"] = log_dir.name
+            elif cls.__name__ == "WandbLogger":
+                os.environ.setdefault("WANDB_MODE", "offline")
+                init["save_dir"] = init.get("save_dir") or str(log_dir)
+                init["project"] = init.get("project") or "hdril"
+                init["name"] = init.get("name") or f"{task}/{variant}/{log_dir.name}"
+                init.setdefault("group", task)
+                init.setdefault("tags", [task, variant, f"seed{cfg.seed_everything}"])
+            loggers.append(cls(**init))
+        return loggers
+
     def instantiate_trainer(self, **kwargs: Any) -> Trainer:
         cfg = self.config[self.subcommand]
         if _is_launched_child():
@@ -248,7 +357,9 @@ class HdrilCLI(LightningCLI):
                 metrics = run_dir / "metrics.csv"
                 if metrics.is_file():  # CSVLogger would delete it
                     n = len(list(run_dir.glob("metrics.part*.csv"))) + 1
-                    metrics.rename(run_dir / f"metrics.part{n}.csv")
+                    kept = run_dir / f"metrics.part{n}.csv"
+                    metrics.rename(kept)
+                    _renamed_metrics.append((kept, metrics))
         run_dir.mkdir(parents=True, exist_ok=True)
         if ckpt_path is not None:
             self.config_init[self.subcommand]["ckpt_path"] = str(ckpt_path)
@@ -259,8 +370,11 @@ class HdrilCLI(LightningCLI):
             checkpoint.dirpath = str(
                 (run_dir if self.subcommand == "fit" else run_dir.parent) / "checkpoints"
             )
-        if cfg.trainer.get("logger") is None:
+        configured = cfg.trainer.get("logger")
+        if configured is None:
             kwargs["logger"] = self._loggers(cfg, run_dir)
+        elif configured is not False and configured is not True:
+            kwargs["logger"] = self._placed_loggers(configured, cfg, run_dir)
         if cfg.trainer.get("default_root_dir") is None:
             kwargs["default_root_dir"] = str(run_dir)
         if self.subcommand == "predict":
@@ -269,6 +383,45 @@ class HdrilCLI(LightningCLI):
         self.run_dir = run_dir
         rank_zero_info(f"hdril: run directory {run_dir}")
         return super().instantiate_trainer(**kwargs)
+
+
+_LOGGER_EXTRAS = {
+    "WandbLogger": ("wandb", "wandb"),
+    "TensorBoardLogger": ("tensorboard", "tensorboard"),
+}
+
+
+def _check_logger_packages(configured: Any, log_to: Any) -> None:
+    """A logger whose package is an optional extra: one line saying which extra, up front."""
+    import importlib.util
+
+    names = [str(log) for log in (log_to or [])]
+    specs = configured if isinstance(configured, list) else [configured]
+    for spec in specs:
+        if spec is not None and not isinstance(spec, bool) and "class_path" in spec:
+            names.append(str(spec["class_path"]).rsplit(".", 1)[-1])
+    for name in names:
+        key = {"wandb": "WandbLogger", "tensorboard": "TensorBoardLogger"}.get(name, name)
+        if key in _LOGGER_EXTRAS:
+            module, extra = _LOGGER_EXTRAS[key]
+            found = importlib.util.find_spec(module) is not None or (
+                module == "tensorboard" and importlib.util.find_spec("tensorboardX") is not None
+            )
+            if not found:
+                raise HdrilError(f"{key} needs {module}: pip install 'hdril[{extra}]'")
+
+
+def _import_logger(class_path: str) -> type[Logger]:
+    import importlib
+
+    module_name, _, name = class_path.rpartition(".")
+    try:
+        cls = getattr(importlib.import_module(module_name), name)
+    except (ImportError, AttributeError, ValueError):
+        raise HdrilError(f"trainer.logger: cannot import {class_path!r}") from None
+    if not (isinstance(cls, type) and issubclass(cls, Logger)):
+        raise HdrilError(f"trainer.logger: {class_path!r} is not a Lightning logger")
+    return cls
 
 
 def cli_arguments(argv: list[str]) -> dict[str, Any]:
@@ -286,6 +439,8 @@ def cli_arguments(argv: list[str]) -> dict[str, Any]:
         "save_config_kwargs": {"overwrite": True},
         "auto_configure_optimizers": False,
         "args": list(argv),
+        "parser_class": HdrilArgumentParser,
+        "parser_kwargs": {"prog": "hdril"},
     }
 
 
@@ -312,17 +467,23 @@ def main(argv: list[str]) -> int:
     Problems with the user's input (bad config values, missing files) print one
     ``hdril: error: ...`` line and return 2; argument-parsing errors are reported by the parser.
     """
+    _renamed_metrics.clear()
     try:
-        run_cli(list(argv))
+        run_cli(list(argv), callbacks=[FiniteGuard()])
     except SystemExit as exc:
         code = exc.code
-        return code if isinstance(code, int) else (0 if code is None else 2)
+        status = code if isinstance(code, int) else (0 if code is None else 2)
+        if status:
+            _restore_metrics()
+        return status
     except HdrilError as exc:
+        _restore_metrics()
         print(f"hdril: error: {exc}", file=sys.stderr)
         return 2
     except RuntimeError as exc:
         if "Error(s) in loading state_dict" not in str(exc):
             raise
+        _restore_metrics()
         first = str(exc).splitlines()[1:2] or [""]
         print(
             "hdril: error: the checkpoint does not fit the configured model (a different class "
@@ -332,6 +493,14 @@ def main(argv: list[str]) -> int:
         )
         return 2
     return 0
+
+
+def _restore_metrics() -> None:
+    """Undo a failed resume's rename of ``metrics.csv`` unless the new run wrote its own."""
+    while _renamed_metrics:
+        kept, original = _renamed_metrics.pop()
+        if kept.is_file() and not original.exists():
+            kept.rename(original)
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ from hdril.lightning_cli import main
 from hdril.models import variants as V
 
 ROOT = Path(__file__).resolve().parents[2]
-OVERLAYS = ("trainer", "scale")  # partial configs laid over a variant's
+OVERLAYS = ("trainer", "scale", "logger")  # partial configs laid over a variant's
 CONFIGS = sorted(p for p in (ROOT / "conf").glob("*/*.yaml") if p.parent.name not in OVERLAYS)
 TINY = [
     "--model.init_args.hidden_size", "8",

@@ -120,3 +120,29 @@ def test_cli_attention_errors(
     assert main([*args, "--attention-step", "99"]) == 2
     assert "step 99 is outside" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_no_success_rate_is_bold_when_every_row_failed(tmp_path: Path) -> None:
+    from hdril.report.dashboard import _success_html
+
+    for name, variant in (("a", "gru_gru"), ("b", "res")):
+        fabricate_eval_dir(tmp_path, name, label=name, variant=variant, successes=0, gifs=0)
+    page = _success_html(load_runs([tmp_path]))
+    assert "0.0 % (0/3)" in page and 'class="best"' not in page
+    fabricate_eval_dir(tmp_path, "c", label="c", variant="int", successes=1, gifs=0)
+    page = _success_html(load_runs([tmp_path]))
+    assert page.count('class="best"') == 1
+
+
+def test_summary_json_is_strict_even_with_unmeasured_errors(tmp_path: Path) -> None:
+    """A primitive without ticks has no error: null in the files, never a bare NaN."""
+    runs = tmp_path / "runs"
+    path = fabricate_eval_dir(runs, "a", label="A", variant="int", gifs=0)
+    data = json.loads((path / "evaluation.json").read_text())
+    data["errors"]["mean_cm"][1] = None
+    data["errors"]["std_cm"][1] = None
+    (path / "evaluation.json").write_text(json.dumps(data))
+    write_report(load_runs([runs]), tmp_path / "out", ReportOptions(attention=False))
+    text = (tmp_path / "out" / "summary.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    json.loads(text, parse_constant=lambda c: pytest.fail(f"non-strict constant {c}"))

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from hdril.data.reader import DemoDataset
+from hdril.data.reader import DemoDataset, require_finite
 from hdril.data.schema import DatasetMeta
 from hdril.data.spec import DataSpec, Windows
 from hdril.errors import DatasetError, HdrilError
@@ -157,6 +157,7 @@ class DemoDataModule(L.LightningDataModule):
         arrays = DemoDataset(self.train_path).load(("states", "primitive", "phase"))
         if len(arrays) == 0:
             raise DatasetError(f"{self.train_path}: holds no demos")
+        require_finite(Path(self.train_path), arrays, ("states",))
         n = len(arrays) if self.max_demos is None else min(self.max_demos, len(arrays))
         return arrays.states[:n], arrays.primitive[:n], arrays.phase[:n], arrays.index[:n]
 
@@ -195,6 +196,7 @@ class DemoDataModule(L.LightningDataModule):
         arrays = dataset.load(("states", "primitive", "phase"))
         if len(arrays) == 0:
             raise DatasetError(f"{self.test_path}: holds no demos")
+        require_finite(Path(self.test_path), arrays, ("states",))
         bounds = self.spec.window_bounds() if self.windows == "primitive" else None
         return DemoSequences(arrays.states, arrays.primitive, arrays.phase, arrays.index, bounds)
 

@@ -227,6 +227,22 @@ def _dataset(path: Path, group: h5py.Group, name: str) -> h5py.Dataset:
     return dataset
 
 
+def require_finite(path: Path, arrays: DemoArrays, fields: tuple[str, ...]) -> None:
+    """Refuse NaN/inf in the fields a consumer uses: training on them gives NaN losses that
+    still end in a checkpoint, evaluating on them NaN metrics."""
+    for name in fields:
+        values = getattr(arrays, name)
+        if values.size == 0 or values.dtype.kind != "f":
+            continue
+        finite = np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1)
+        if not finite.all():
+            bad = arrays.index[~finite][:5].tolist()
+            raise DatasetError(
+                f"{path}: non-finite {name} in demos {bad} ({int((~finite).sum())} in all); "
+                "regenerate them (hdril dataset validate lists every problem)"
+            )
+
+
 def open_dataset(path: str | Path) -> DemoDataset:
     return DemoDataset(path)
 

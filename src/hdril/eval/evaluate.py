@@ -18,10 +18,10 @@ the spread of the latent samples) and, when asked, ``rollouts/<index>.gif``.
 from __future__ import annotations
 
 import datetime as dt
-import json
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -31,12 +31,13 @@ import numpy as np
 import torch
 
 from hdril.control import execute_many
-from hdril.data.reader import DemoDataset
+from hdril.data.reader import DemoDataset, require_finite
 from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.eval.closed_loop import ReplanJob, replan_many
 from hdril.eval.projection import Projection, Projector, planner_accuracy
 from hdril.eval.stats import Rate
+from hdril.jsonsafe import write_json
 from hdril.models.base import DynamicsModel
 from hdril.models.loading import load_checkpoint, run_of
 from hdril.models.metrics import grouped_error, tick_error_cm
@@ -70,12 +71,14 @@ class EvaluationRequest:
     command: str = field(default_factory=lambda: shlex.join(["hdril", *sys.argv[1:]]))
 
     def check(self) -> None:
-        if self.samples < 1:
-            raise HdrilError(f"--samples must be at least 1, got {self.samples}")
-        if self.workers < 1:
-            raise HdrilError(f"--workers must be at least 1, got {self.workers}")
-        if self.gifs < 0:
-            raise HdrilError(f"--gifs must be >= 0, got {self.gifs}")
+        if not 1 <= self.samples <= 10_000:
+            raise HdrilError(f"--samples must be between 1 and 10000, got {self.samples}")
+        if not 1 <= self.workers <= 512:
+            raise HdrilError(f"--workers must be between 1 and 512, got {self.workers}")
+        if not 0 <= self.gifs <= 10_000:
+            raise HdrilError(f"--gifs must be between 0 and 10000, got {self.gifs}")
+        if not 0 <= self.seed <= 2**32 - 1:
+            raise HdrilError(f"--seed must be between 0 and {2**32 - 1}, got {self.seed}")
         if self.max_starts is not None and self.max_starts < 1:
             raise HdrilError(f"--max-starts must be at least 1, got {self.max_starts}")
         if self.planner is not None and self.checkpoint is None:
@@ -161,8 +164,21 @@ def _write_gif(path: Path, frames: list[np.ndarray], fps: float = 10.0) -> None:
     imageio.mimsave(path, frames, duration=1.0 / fps, loop=0)
 
 
-def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, Any]:
-    """Run the evaluation and write its directory; returns the ``evaluation.json`` content."""
+StageProgress = Callable[[str, int, int], None]  # stage, done, total
+
+
+def evaluate(
+    request: EvaluationRequest, overwrite: bool = False, progress: StageProgress | None = None
+) -> dict[str, Any]:
+    """Run the evaluation and write its directory; returns the ``evaluation.json`` content.
+
+    ``progress`` hears (stage, done, total) after every projection and rollout, stages being
+    ``project``, ``open loop``, ``re-planned`` and ``gifs``.
+    """
+
+    def tell(stage: str) -> Callable[[int, int], None] | None:
+        return None if progress is None else (lambda done, total: progress(stage, done, total))
+
     request.check()
     started = time.perf_counter()
     dataset = DemoDataset(request.test_path)
@@ -172,6 +188,7 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
     arrays = dataset.load(("states", "primitive", "phase", "parameters"))
     if len(arrays) == 0:
         raise HdrilError(f"{request.test_path}: holds no demos")
+    require_finite(request.test_path, arrays, ("states", "parameters"))
     n = len(arrays) if request.max_starts is None else min(request.max_starts, len(arrays))
     demos, parameters, index = arrays.states[:n], arrays.parameters[:n], arrays.index[:n]
     true_primitive, true_phase = arrays.primitive[:n], arrays.phase[:n]
@@ -196,6 +213,8 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
         k = spec.observed
         for i in range(n):
             projections.append(projector.project(demos[i, :k], seed=request.seed + int(index[i])))
+            if progress:
+                progress("project", i + 1, n)
         if not all(np.isfinite(p.executed).all() for p in projections):
             raise HdrilError(
                 f"{request.checkpoint}: the model's projections hold NaN or infinite values "
@@ -221,7 +240,7 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
 
     # -- closed loop -------------------------------------------------------------------------
     jobs = [(int(index[i]), parameters[i], *executed[i]) for i in range(n)]
-    open_loop = execute_many(meta, jobs, workers=request.workers)
+    open_loop = execute_many(meta, jobs, workers=request.workers, progress=tell("open loop"))
     replanned = None
     if request.replan and model is not None and model.per_primitive:
         assert request.checkpoint is not None
@@ -234,20 +253,24 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
             )
             for i in range(n)
         ]
-        replanned = list(
-            replan_many(
-                meta,
-                request.checkpoint,
-                request.planner,
-                replan_jobs,
-                samples=request.samples,
-                seed=request.seed,
-                workers=request.workers,
-            )
-        )
+        replanned = []
+        for result in replan_many(
+            meta,
+            request.checkpoint,
+            request.planner,
+            replan_jobs,
+            samples=request.samples,
+            seed=request.seed,
+            workers=request.workers,
+        ):
+            replanned.append(result)
+            if progress:
+                progress("re-planned", len(replanned), n)
     gifs: dict[int, str] = {}
     if request.gifs:
-        rendered = execute_many(meta, jobs[: request.gifs], workers=request.workers, render=True)
+        rendered = execute_many(
+            meta, jobs[: request.gifs], workers=request.workers, render=True, progress=tell("gifs")
+        )
         for job, result in zip(jobs, rendered):
             if result.frames:
                 name = f"rollouts/{job[0]}.gif"
@@ -312,7 +335,7 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
         feature_names=np.asarray(spec.feature_names),
         primitive_names=np.asarray(spec.primitive_names),
     )
-    (request.out / "evaluation.json").write_text(json.dumps(result, indent=2) + "\n")
+    write_json(request.out / "evaluation.json", result)
     (request.out / "evaluation.md").write_text(markdown_report([result]))
     return result
 

@@ -18,6 +18,7 @@ import os
 import shlex
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -26,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from hdril.errors import HdrilError
+from hdril.jsonsafe import write_json
+from hdril.resources import conf_dir as find_conf_dir
 
 # Table 2's rows (and the extra ODE variant when asked for), in the paper's order.
 TABLE2 = (
@@ -78,7 +81,7 @@ class ReproduceRequest:
     task: str
     scale: str
     out: Path
-    conf_dir: Path = Path("conf")
+    conf_dir: Path | None = None  # default: hdril.resources.conf_dir()
     data_dir: Path | None = None
     seed: int = 0
     workers: int = 2
@@ -106,13 +109,41 @@ class ReproduceRequest:
         return shlex.join(args)
 
     def check(self) -> None:
+        """Every argument, before any data is generated or model trained."""
+        from hdril.paths import check_output_path
+
         if self.scale not in SCALES:
             raise HdrilError(f"--scale must be one of {sorted(SCALES)}, got {self.scale!r}")
-        if self.workers < 1 or self.jobs < 1:
-            raise HdrilError("--workers and --jobs must be at least 1")
+        for option, value in (("--workers", self.workers), ("--jobs", self.jobs)):
+            if not 1 <= value <= 512:
+                raise HdrilError(f"{option} must be between 1 and 512, got {value}")
+        if not 1 <= self.samples <= 10_000:
+            raise HdrilError(f"--samples must be between 1 and 10000, got {self.samples}")
+        if not 0 <= self.gifs <= 10_000:
+            raise HdrilError(f"--gifs must be between 0 and 10000, got {self.gifs}")
+        if not 0 <= self.seed <= 2**32 - 1:
+            raise HdrilError(f"--seed must be between 0 and {2**32 - 1}, got {self.seed}")
         scale = SCALES[self.scale]
         if self.task not in scale.train_demos:
             raise HdrilError(f"--task must be one of {sorted(scale.train_demos)}, got {self.task}")
+        for name, budget in self.budgets.items():
+            parts = budget.split(":")
+            if len(parts) != 4 or not all(p.isdigit() for p in parts) or not any(map(int, parts)):
+                raise HdrilError(f"--budget {name}={budget}: expected a positive DD:HH:MM:SS")
+            if name != PLANNER and name not in TABLE2 and name != "ode":
+                raise HdrilError(
+                    f"--budget {name}=...: no such model; one of {PLANNER}, {', '.join(TABLE2)}"
+                )
+        if self.variants:
+            unknown = [v for v in self.variants if v not in (*TABLE2, "ode")]
+            if unknown:
+                raise HdrilError(
+                    f"--variants: unknown {', '.join(unknown)}; "
+                    f"choose from {', '.join(TABLE2)}, ode"
+                )
+        check_output_path(self.out, "--out", directory=True)
+        if self.data_dir is not None:
+            check_output_path(self.data_dir, "--data-dir", directory=True)
 
 
 def available_variants(conf_dir: Path, task: str, wanted: tuple[str, ...] | None) -> list[str]:
@@ -121,6 +152,8 @@ def available_variants(conf_dir: Path, task: str, wanted: tuple[str, ...] | None
     for name in names:
         if not (conf_dir / task / f"{name}.yaml").is_file():
             raise HdrilError(f"no config {conf_dir / task / name}.yaml for variant {name!r}")
+    if not names:
+        raise HdrilError(f"{conf_dir / task}: no variant configs (*.yaml) there; pass --conf-dir")
     if "resint_multi" not in names:
         raise HdrilError("HDR-IL needs the resint_multi variant")
     if not (conf_dir / task / f"{PLANNER}.yaml").is_file():
@@ -146,20 +179,45 @@ def _run(cmd: list[str], log: Path, threads: int) -> None:
         raise HdrilError(f"command failed ({code}); see {log}:\n  " + "\n  ".join(tail))
 
 
-class Reproduction:
-    """The steps of one ``reproduce`` run; ``say`` receives progress lines."""
+StepFn = Callable[[int, int, str], None]  # steps done, steps in all, the step just finished
 
-    def __init__(self, request: ReproduceRequest, say: Callable[[str], None] = print) -> None:
+
+class Reproduction:
+    """The steps of one ``reproduce`` run; ``say`` receives progress lines, ``step`` hears each
+    finished (or already finished) step: a data file, a fit, an evaluation."""
+
+    def __init__(
+        self,
+        request: ReproduceRequest,
+        say: Callable[[str], None] = print,
+        step: StepFn | None = None,
+    ) -> None:
         request.check()
         self.request = request
         self.scale = SCALES[request.scale]
         self.say = say
+        self._step = step
+        self._steps_done = 0
+        self._lock = threading.Lock()
         self.out = request.out
         self.data = request.data_dir or (self.out / "data")
         self.train_path = self.data / request.task / "train.h5"
         self.test_path = self.data / request.task / "test.h5"
-        self.variants = available_variants(request.conf_dir, request.task, request.variants)
+        self.conf = find_conf_dir(request.conf_dir)
+        self.variants = available_variants(self.conf, request.task, request.variants)
         self.commands: list[str] = []
+        self.total_steps = 2 + len(self._fit_order()) + len(self.evaluations())
+
+    def _done(self, label: str) -> None:
+        with self._lock:
+            self._steps_done += 1
+            if self._step:
+                self._step(self._steps_done, self.total_steps, label)
+
+    def _fit_order(self) -> list[str]:
+        # HDR-IL's parts first: they have the longest budgets and matter most
+        names = [n for n in ("resint_multi", PLANNER) if n in self.variants or n == PLANNER]
+        return names + [n for n in self.variants if n not in names]
 
     # -- data --------------------------------------------------------------------------------
     def generate(self) -> None:
@@ -181,13 +239,14 @@ class Reproduction:
             self.say(f"data: {split} {demos} demos -> {path}")
             self.commands.append(shlex.join(["hdril", *cmd[3:]]))
             _run(cmd, self.out / "logs" / f"generate_{split}.log", threads=1)
+            self._done(f"data {split}")
 
     # -- training ------------------------------------------------------------------------------
     def fit_args(self, name: str) -> list[str]:
         req = self.request
         profile = self.scale.planner_profile if name == PLANNER else self.scale.profile
-        args = ["-c", str(req.conf_dir / req.task / f"{name}.yaml")]
-        args += ["-c", str(req.conf_dir / profile)]
+        args = ["-c", str(self.conf / req.task / f"{name}.yaml")]
+        args += ["-c", str(self.conf / profile)]
         budget = req.budgets.get(name) or self.scale.budgets.get(name) or self.scale.default_budget
         if budget:
             args += ["--trainer.max_time", budget]
@@ -211,6 +270,7 @@ class Reproduction:
         done = run / "FINISHED"
         if done.is_file():
             self.say(f"fit: {name} already trained ({run})")
+            self._done(f"fit {name}")
             return
         args = ["fit", *self.fit_args(name)]
         if (run / "checkpoints" / "last.ckpt").is_file():
@@ -224,11 +284,10 @@ class Reproduction:
         _run(_hdril(*args), log, threads)
         done.write_text(f"{time.perf_counter() - started:.1f} s\n")
         self.say(f"fit: {name} done in {time.perf_counter() - started:.0f} s")
+        self._done(f"fit {name}")
 
     def train(self) -> None:
-        # HDR-IL's parts first: they have the longest budgets and matter most
-        names = [n for n in ("resint_multi", PLANNER) if n in self.variants or n == PLANNER]
-        names += [n for n in self.variants if n not in names]
+        names = self._fit_order()
         for name in names:
             self.commands.append(shlex.join(["hdril", "fit", *self.fit_args(name)]))
         jobs = min(self.request.jobs, len(names))
@@ -266,6 +325,7 @@ class Reproduction:
                 threads = max(1, (os.cpu_count() or 1) // self.request.workers)
                 _run(cmd, self.out / "logs" / f"evaluate_{name}.log", threads)
             results.append(json.loads((out / "evaluation.json").read_text()))
+            self._done(f"evaluate {name}")
         return results
 
     # -- all ---------------------------------------------------------------------------------
@@ -294,7 +354,7 @@ class Reproduction:
             "versions": package_versions(),
             "wall_s": round(time.perf_counter() - started, 1),
         }
-        (self.out / "comparison.json").write_text(json.dumps(summary, indent=2) + "\n")
+        write_json(self.out / "comparison.json", summary)
         lines = [
             f"# {req.task}: variants compared ({req.scale} scale, seed {req.seed})",
             "",

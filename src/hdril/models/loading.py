@@ -17,6 +17,7 @@ from __future__ import annotations
 import importlib
 import os
 import re
+import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -111,18 +112,29 @@ def _import(class_path: str, source: Path) -> type[L.LightningModule]:
     return cls
 
 
-def checkpoint_class(path: str | Path) -> type[L.LightningModule]:
-    """The class that wrote checkpoint ``path``."""
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The checkpoint's contents (tensors only: ``weights_only``), or a one-line ``HdrilError``
+    for a missing, truncated or foreign file."""
     path = Path(path)
     if not path.is_file():
-        raise HdrilError(f"{path}: no such checkpoint file")
+        kind = "a directory, not a checkpoint file" if path.is_dir() else "no such checkpoint file"
+        raise HdrilError(f"{path}: {kind}")
+    if not zipfile.is_zipfile(path):  # torch.save's format; torch's own message misleads here
+        raise HdrilError(f"{path}: not a readable checkpoint (truncated, or not a torch file)")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for truncated or foreign files
-        why = f"{type(exc).__name__}: {exc}"
+        why = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
         raise HdrilError(f"{path}: not a readable checkpoint ({why})") from None
     if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
         raise HdrilError(f"{path}: not a Lightning checkpoint (no state_dict)")
+    return ckpt
+
+
+def checkpoint_class(path: str | Path) -> type[L.LightningModule]:
+    """The class that wrote checkpoint ``path``."""
+    path = Path(path)
+    ckpt = read_checkpoint(path)
     class_path = ckpt.get(CLASS_KEY)
     source = path
     if not class_path:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -19,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from hdril.errors import HdrilError
+from hdril.jsonsafe import write_json
 from hdril.report import figures as F
 from hdril.report.attention import PAPER_THRESHOLD, AttentionMap, attention_figure
 from hdril.report.runs import EvalRun, display_names, group_by_task
@@ -197,7 +197,8 @@ def _success_html(runs: Sequence[EvalRun]) -> str:
     if not any(r.open_loop or r.replanned or r.planner_accuracy is not None for r in rows):
         return "<p>No closed-loop results in these runs.</p>"
     rates = [r.open_loop.rate for r in rows if r.open_loop and not r.run.is_reference]
-    best = max(rates) if rates else None
+    # Nothing is "best" when nothing succeeded: a bold 0 % reads as an achievement.
+    best = max(rates) if rates and max(rates) > 0 else None
     body = []
     for r in rows:
         cls = (
@@ -453,7 +454,7 @@ def write_report(
     tables = comparison_tables(runs)
     summary = _summary(runs, tables, attention)
     summary["notes"] = notes
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=list) + "\n")
+    write_json(out / "summary.json", summary, default=list)
     for note in notes:
         print(f"hdril report: note: {note}", file=sys.stderr)
     return Report(path, list(runs), tables, attention, figs, notes)

@@ -23,6 +23,7 @@ import numpy as np
 
 from hdril.errors import HdrilError
 from hdril.eval.stats import wilson_interval
+from hdril.jsonsafe import number_or_nan
 
 SCHEMA = 1
 EVALUATION_FILE = "evaluation.json"
@@ -255,8 +256,8 @@ def _errors(value: Any, where: str) -> ErrorTable | None:
         raise HdrilError(f"{where}: 'errors' must be an object or null")
     ctx = f"{where}: errors"
     names = tuple(str(n) for n in _need(value, "names", ctx))
-    mean = tuple(float(v) for v in _need(value, "mean_cm", ctx))
-    std = tuple(float(v) for v in _need(value, "std_cm", ctx))
+    mean = tuple(number_or_nan(v) for v in _need(value, "mean_cm", ctx))
+    std = tuple(number_or_nan(v) for v in _need(value, "std_cm", ctx))
     if not (len(names) == len(mean) == len(std)):
         raise HdrilError(
             f"{ctx}: names, mean_cm and std_cm differ in length "
@@ -267,8 +268,12 @@ def _errors(value: Any, where: str) -> ErrorTable | None:
         names=names,
         mean_cm=mean,
         std_cm=std,
-        all_mean_cm=float(_number(_need(value, "all_mean_cm", ctx), ctx, "all_mean_cm") or 0.0),
-        all_std_cm=float(_number(_need(value, "all_std_cm", ctx), ctx, "all_std_cm") or 0.0),
+        all_mean_cm=number_or_nan(
+            _number(_need(value, "all_mean_cm", ctx), ctx, "all_mean_cm", allow_none=True)
+        ),
+        all_std_cm=number_or_nan(
+            _number(_need(value, "all_std_cm", ctx), ctx, "all_std_cm", allow_none=True)
+        ),
     )
 
 

@@ -34,7 +34,7 @@ import math
 import re
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -355,20 +355,25 @@ def load_space(path: str | Path) -> SearchSpace:
     """Read and check a space file; its base and trial configs must exist."""
     import yaml
 
-    path = Path(path)
+    from hdril.resources import resolve_shipped
+
+    path = resolve_shipped(path)  # sweeps/<task>/x.yaml is also found in an installed hdril
     if not path.is_file():
         raise HdrilError(f"{path}: no such search-space file")
     try:
         data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise HdrilError(f"{path}: invalid YAML ({exc})") from None
     space = parse_space(data, str(path))
-    for config in (space.base, *space.trial_configs):
+    base, *trial_configs = (str(resolve_shipped(c)) for c in (space.base, *space.trial_configs))
+    for config in (base, *trial_configs):
         if not Path(config).is_file():
             raise HdrilError(
                 f"{path}: config {config} not found (paths in a space file are relative to the "
                 "directory hdril runs from)"
             )
+    if (base, tuple(trial_configs)) != (space.base, tuple(space.trial_configs)):
+        space = replace(space, base=base, trial_configs=tuple(trial_configs))
     return space
 
 

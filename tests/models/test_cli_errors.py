@@ -1,0 +1,112 @@
+"""``hdril fit|validate|test|predict`` on bad input: one line, non-zero, nothing lost."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import h5py
+import pytest
+import torch
+
+from hdril.cli import main as hdril
+from hdril.errors import HdrilError
+from hdril.lightning_cli import FiniteGuard
+from tests.models.test_cli import ROOT, _args
+
+CONFIG = ROOT / "conf/table_lift/gru_gru.yaml"
+ONE_EPOCH = [
+    "--trainer.max_epochs", "1",
+    "--trainer.limit_train_batches", "1",
+    "--trainer.limit_val_batches", "1",
+]  # fmt: skip
+
+
+def one_line(err: str) -> str:
+    assert "Traceback" not in err, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert "error:" in lines[0]
+    return lines[0]
+
+
+@pytest.fixture
+def trained(table_lift_train: Path, table_lift_test: Path, tmp_path: Path) -> tuple[list, Path]:
+    args = _args(CONFIG, table_lift_train, table_lift_test, tmp_path / "runs")
+    assert hdril(["fit", *args, *ONE_EPOCH]) == 0
+    return args, tmp_path / "runs/table_lift/gru_gru/seed0"
+
+
+def test_logger_files_combine_and_write_into_the_run(
+    table_lift_train: Path, table_lift_test: Path, tmp_path: Path
+) -> None:
+    args = _args(CONFIG, table_lift_train, table_lift_test, tmp_path / "runs")
+    loggers = ["-c", str(ROOT / "conf/logger/csv.yaml")]
+    loggers += ["-c", str(ROOT / "conf/logger/tensorboard.yaml")]
+    assert hdril(["fit", *args, *ONE_EPOCH, *loggers]) == 0
+    run = tmp_path / "runs/table_lift/gru_gru/seed0"
+    assert (run / "metrics.csv").is_file()
+    assert list(run.glob("events.out.tfevents.*")), sorted(p.name for p in run.iterdir())
+    assert not (Path.cwd() / "lightning_logs").exists()
+
+
+def test_nan_training_data_is_refused_before_training(
+    table_lift_train: Path, table_lift_test: Path, tmp_path: Path, capsys
+) -> None:
+    bad = tmp_path / "nan.h5"
+    bad.write_bytes(table_lift_train.read_bytes())
+    with h5py.File(bad, "r+") as f:
+        f["demos/states"][2, 10, 3] = float("nan")
+    args = _args(CONFIG, bad, table_lift_test, tmp_path / "runs")
+    assert hdril(["fit", *args, *ONE_EPOCH]) == 2
+    assert "non-finite states in demos" in one_line(capsys.readouterr().err)
+    assert not list((tmp_path / "runs").rglob("*.ckpt"))
+    args = _args(CONFIG, table_lift_train, bad, tmp_path / "runs2")
+    assert hdril(["test", *args]) == 2
+    assert "non-finite states" in one_line(capsys.readouterr().err)
+
+
+def test_a_diverged_loss_or_nan_metric_stops_the_run() -> None:
+    guard = FiniteGuard()
+    trainer = SimpleNamespace(current_epoch=0, global_step=3, sanity_checking=False)
+    guard.on_train_batch_end(trainer, None, {"loss": torch.tensor(1.0)}, None, 0)
+    with pytest.raises(HdrilError, match="training loss is nan"):
+        guard.on_train_batch_end(trainer, None, {"loss": torch.tensor(float("nan"))}, None, 0)
+    trainer.callback_metrics = {"test/err_cm/all": torch.tensor(float("inf")), "x": 1}
+    with pytest.raises(HdrilError, match=r"test metrics are NaN or infinite \(test/err_cm/all"):
+        guard.on_test_epoch_end(trainer, None)
+    guard.on_validation_epoch_end(trainer, None)  # only val/ metrics count there
+
+
+@pytest.mark.parametrize("command", ["fit", "test", "predict", "validate"])
+def test_truncated_checkpoints_are_one_line_and_keep_the_metrics(
+    trained: tuple[list, Path], command: str, capsys
+) -> None:
+    args, run = trained
+    last = run / "checkpoints/last.ckpt"
+    last.write_bytes(last.read_bytes()[:1000])
+    metrics = (run / "metrics.csv").read_text()
+    capsys.readouterr()
+    for ckpt in (str(last), "last"):
+        assert hdril([command, *args, "--ckpt_path", ckpt]) == 2
+        assert "not a readable checkpoint" in one_line(capsys.readouterr().err)
+    assert (run / "metrics.csv").read_text() == metrics
+    assert not list(run.glob("metrics.part*.csv"))
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--seed_everything", str(2**40)], "--seed_everything must be between 0 and"),
+        (["--seed_everything", "-5"], "--seed_everything must be between 0 and"),
+        (["--trainer.max_epochs", "abc"], "trainer.max_epochs"),
+        (["--no_such_option", "1"], "unrecognized arguments"),
+        (["--ckpt_path", "/proc"], "a directory, not a checkpoint file"),
+    ],
+)
+def test_bad_fit_arguments_are_one_line(
+    table_lift_train: Path, table_lift_test: Path, tmp_path: Path, extra, message, capsys
+) -> None:
+    args = _args(CONFIG, table_lift_train, table_lift_test, tmp_path / "runs")
+    assert hdril(["fit", *args, *extra]) == 2
+    assert message in one_line(capsys.readouterr().err)
