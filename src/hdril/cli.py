@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from hdril.errors import HdrilError, WriteFailed
-from hdril.paths import check_output_path
+from hdril.paths import check_output_path, path_arg
 
 MAX_PIXELS = 4096  # the tiny renderer aborts the process on frames it cannot allocate
 ALLOW_HELP = (
@@ -211,6 +211,8 @@ def cmd_merge(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     from hdril.data.replay import resimulate
 
+    if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
+        raise HdrilError(f"--tolerance must be a finite number >= 0, got {args.tolerance}")
     result = resimulate(Path(args.path), args.demo)
     verdict = "identical" if result.max_abs_difference == 0.0 else "DIFFERENT"
     print(
@@ -390,7 +392,11 @@ def cmd_report(args: argparse.Namespace) -> int:
     from hdril.report.runs import load_runs
 
     allow_classes(args.allow_class)
+    check_output_path(args.out, "--out", directory=True)
+    if args.wandb:
+        from hdril.optional import require
 
+        require("wandb", "wandb", "--wandb")
     runs = load_runs(args.runs, study=args.study)
     options = ReportOptions(
         max_gifs=args.max_gifs,
@@ -437,12 +443,16 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--task", required=True, choices=sorted(TASKS))
     g.add_argument("--split", required=True, choices=list(SPLITS))
     g.add_argument("--demos", type=int, required=True, help="demos in the split (all shards)")
-    g.add_argument("--out", required=True, help="dataset file (.h5); resumed if it exists")
+    g.add_argument(
+        "--out", type=path_arg, required=True, help="dataset file (.h5); resumed if it exists"
+    )
     g.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
     g.add_argument("--workers", type=int, default=1, help="simulator processes (default 1)")
     g.add_argument("--shard", default="1/1", help="K/N: generate the K-th of N disjoint shares")
     g.add_argument("--grasp-mode", choices=("constraint", "friction"), default=None)
-    g.add_argument("--config", help="YAML with task_config / physics / rig overrides")
+    g.add_argument(
+        "--config", type=path_arg, help="YAML with task_config / physics / rig overrides"
+    )
     g.add_argument("--max-attempts", type=int, default=25, help="per demo before giving up")
     g.add_argument("--overwrite", action="store_true", help="replace an existing, different file")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -451,35 +461,35 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("dataset", help="inspect, check, merge and re-simulate dataset files")
     dsub = d.add_subparsers(dest="dataset_command", required=True, metavar="ACTION")
     info = dsub.add_parser("info", help="summary table of one or more files")
-    info.add_argument("paths", nargs="+")
+    info.add_argument("paths", type=path_arg, nargs="+")
     info.set_defaults(func=cmd_info)
     val = dsub.add_parser("validate", help="check layout, counts and every demo")
-    val.add_argument("paths", nargs="+")
+    val.add_argument("paths", type=path_arg, nargs="+")
     val.set_defaults(func=cmd_validate)
     merge = dsub.add_parser("merge", help="join shard files into one dataset")
-    merge.add_argument("shards", nargs="+")
-    merge.add_argument("--out", required=True)
+    merge.add_argument("shards", type=path_arg, nargs="+")
+    merge.add_argument("--out", type=path_arg, required=True)
     merge.add_argument("--allow-incomplete", action="store_true")
     merge.set_defaults(func=cmd_merge)
     replay = dsub.add_parser("replay", help="re-simulate one demo from its seed and compare")
-    replay.add_argument("path")
+    replay.add_argument("path", type=path_arg)
     replay.add_argument("--demo", type=int, default=0, help="position in index order")
     replay.add_argument("--tolerance", type=float, default=0.0)
     replay.set_defaults(func=cmd_replay)
 
     r = sub.add_parser("render", help="GIF of a stored demo (tiny renderer, headless)")
-    r.add_argument("--dataset", required=True)
+    r.add_argument("--dataset", type=path_arg, required=True)
     r.add_argument("--demo", type=int, default=0, help="position in index order")
-    r.add_argument("--out", required=True)
+    r.add_argument("--out", type=path_arg, required=True)
     r.add_argument("--fps", type=float, default=10.0)
     r.add_argument("--width", type=int, default=320)
     r.add_argument("--height", type=int, default=240)
     r.set_defaults(func=cmd_render)
 
     p = sub.add_parser("plot", help="PNG of one demo's state trajectories")
-    p.add_argument("--dataset", required=True)
+    p.add_argument("--dataset", type=path_arg, required=True)
     p.add_argument("--demo", type=int, default=0)
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", type=path_arg, required=True)
     p.set_defaults(func=cmd_plot)
 
     from hdril.sweep.command import add_sweep_parser
@@ -487,8 +497,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_sweep_parser(sub)
 
     rpt = sub.add_parser("report", help="HTML dashboard (and wandb runs) comparing evaluations")
-    rpt.add_argument("runs", nargs="+", help="evaluation dirs, or folders whose subfolders are")
-    rpt.add_argument("--out", required=True, help="folder for index.html (nothing goes outside)")
+    rpt.add_argument(
+        "runs", type=path_arg, nargs="+", help="evaluation dirs, or folders whose subfolders are"
+    )
+    rpt.add_argument(
+        "--out", type=path_arg, required=True, help="folder for index.html (nothing goes outside)"
+    )
     rpt.add_argument("--wandb", action="store_true", help="also log to wandb (offline default)")
     rpt.add_argument("--study", help="study name for grouping (default: the runs' folder name)")
     rpt.add_argument("--title", help="page title")
@@ -506,11 +520,15 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluate", help="trajectory errors and closed-loop success of a model on a test file"
     )
     e.add_argument("--task", choices=sorted(TASKS), help="checked against the test file's task")
-    e.add_argument("--ckpt", help="dynamics-model checkpoint (single or Multi)")
-    e.add_argument("--planner", help="planner checkpoint: with a Multi model, that is HDR-IL")
+    e.add_argument("--ckpt", type=path_arg, help="dynamics-model checkpoint (single or Multi)")
+    e.add_argument(
+        "--planner", type=path_arg, help="planner checkpoint: with a Multi model, that is HDR-IL"
+    )
     e.add_argument("--expert", action="store_true", help="execute the demonstrations themselves")
-    e.add_argument("--test", required=True, help="held-out dataset file (.h5)")
-    e.add_argument("--out", help="evaluation directory (default: <run>/evaluation[-N])")
+    e.add_argument("--test", type=path_arg, required=True, help="held-out dataset file (.h5)")
+    e.add_argument(
+        "--out", type=path_arg, help="evaluation directory (default: <run>/evaluation[-N])"
+    )
     e.add_argument("--label", help="row name in tables (default from the variant)")
     e.add_argument("--samples", type=int, default=8, help="latent samples averaged (default 8)")
     e.add_argument("--seed", type=int, default=0, help="seed of the latent samples")
@@ -528,8 +546,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.add_argument("--task", required=True, choices=sorted(TASKS))
     rp.add_argument("--scale", required=True, choices=("small", "paper"))
-    rp.add_argument("--out", help="output folder (default runs/reproduce/<task>-<scale>)")
-    rp.add_argument("--data-dir", help="where the train/test files live (default <out>/data)")
+    rp.add_argument(
+        "--out", type=path_arg, help="output folder (default runs/reproduce/<task>-<scale>)"
+    )
+    rp.add_argument(
+        "--data-dir", type=path_arg, help="where the train/test files live (default <out>/data)"
+    )
     rp.add_argument("--seed", type=int, default=0)
     rp.add_argument("--workers", type=int, default=2, help="simulator processes")
     rp.add_argument("--jobs", type=int, default=2, help="trainings run at once")
@@ -538,7 +560,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--gifs", type=int, default=1, help="rollout GIFs per variant")
     rp.add_argument("--fit-arg", action="append", default=[], help="extra hdril fit argument")
     rp.add_argument(
-        "--conf-dir", help="variant configs to use (default: ./conf, else the installed copy)"
+        "--conf-dir",
+        type=path_arg,
+        help="variant configs to use (default: ./conf, else the installed copy)",
     )
     rp.add_argument("--quiet", action="store_true", help="no progress bar")
     rp.add_argument(

@@ -7,6 +7,7 @@ was never meant to touch. Every ``--out`` goes through :func:`check_output_path`
 
 from __future__ import annotations
 
+import argparse
 import errno
 import os
 import tempfile
@@ -14,6 +15,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from hdril.errors import HdrilError
+
+
+def path_arg(text: str) -> str:
+    """argparse type of a path option: an empty string is a mistake, not the current folder."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("empty path")
+    return text
 
 
 def _nearest_existing(path: Path) -> Path:

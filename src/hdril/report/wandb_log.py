@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from hdril.errors import HdrilError
+from hdril.optional import require
 from hdril.report.dashboard import Report, slug
 from hdril.report.runs import EvalRun, display_names
 from hdril.report.tables import comparison_tables, success_rows
@@ -62,7 +63,7 @@ def _tag(text: str) -> str:
 def _image(data: bytes | None) -> Any:
     if not data:
         return None
-    import wandb
+    wandb = require("wandb", "wandb", "logging to wandb")
     from PIL import Image
 
     return wandb.Image(Image.open(io.BytesIO(data)))
@@ -118,7 +119,7 @@ def _summary(run: EvalRun) -> dict[str, float]:
 
 
 def _init(**kwargs: Any) -> Any:
-    import wandb
+    wandb = require("wandb", "wandb", "logging to wandb")
 
     try:
         # The mode is passed explicitly: wandb reads the environment once per process (at its
@@ -147,7 +148,7 @@ def log_to_wandb(
     runs: Sequence[EvalRun], out: str | Path, report: Report | None = None, max_videos: int = 6
 ) -> list[Path]:
     """Log ``runs`` (and ``report``'s figures, when given) to wandb; returns the run folders."""
-    import wandb
+    wandb = require("wandb", "wandb", "logging to wandb")
 
     if not runs:
         raise HdrilError("no runs to log to wandb")

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from hdril.errors import HdrilError
+from hdril.paths import path_arg
 
 ACTIONS = ("run", "best", "summary")
 
@@ -44,7 +45,9 @@ def add_sweep_parser(sub: Any) -> None:
     ssub = s.add_subparsers(dest="sweep_command", required=True, metavar="ACTION")
 
     run = ssub.add_parser("run", help="run or resume a study (hdril sweep SPACE.yaml ...)")
-    run.add_argument("space", help="search-space file, e.g. sweeps/table_lift/multi.yaml")
+    run.add_argument(
+        "space", type=path_arg, help="search-space file, e.g. sweeps/table_lift/multi.yaml"
+    )
     run.add_argument("--trials", type=int, required=True, help="trials the study should hold")
     run.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     run.add_argument("--threads", type=int, help="torch threads per worker (default cores/W)")
@@ -67,7 +70,9 @@ def add_sweep_parser(sub: Any) -> None:
 
     best = ssub.add_parser("best", help="write the best trial as a config for hdril fit")
     _storage_args(best)
-    best.add_argument("--out", required=True, help="config file to write, e.g. conf/best.yaml")
+    best.add_argument(
+        "--out", type=path_arg, required=True, help="config file to write, e.g. conf/best.yaml"
+    )
     best.add_argument("--trial", type=int, help="export this complete trial instead of the best")
     best.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     best.set_defaults(func=cmd_sweep_best)

@@ -1,0 +1,297 @@
+"""Every ``hdril`` command fed the classic bad values: a non-zero exit and one ``error:`` line.
+
+The table below must name every sub-command the parser has (see the first test), so a new
+command cannot be added without its cases. Everything runs in-process and must fail before any
+real work (simulation, training), which keeps the whole sweep fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from hdril.cli import LIGHTNING_COMMANDS, build_parser, main
+
+ROOT = Path(__file__).resolve().parents[1]
+HUGE = str(10**30)
+
+# Each case: (command, argv builder taking (dataset, tmp), expected fragment of the message).
+Case = tuple[str, Callable[[Path, Path], list[str]], str]
+
+
+def _gen(*extra: str, out: str | None = None) -> Callable[[Path, Path], list[str]]:
+    def build(_: Path, tmp: Path) -> list[str]:
+        base = ["generate", "--task", "table_lift", "--split", "train", "--demos", "2"]
+        return [*base, "--out", out if out is not None else str(tmp / "g.h5"), *extra]
+
+    return build
+
+
+def _fit(command: str, *extra: str) -> Callable[[Path, Path], list[str]]:
+    def build(data: Path, tmp: Path) -> list[str]:
+        return [
+            command, "-c", str(ROOT / "conf/table_lift/gru_gru.yaml"),
+            "--data.train_path", str(data), "--data.test_path", str(data),
+            "--run_root", str(tmp / "runs"), *extra,
+        ]  # fmt: skip
+
+    return build
+
+
+def _eval(*extra: str) -> Callable[[Path, Path], list[str]]:
+    def build(data: Path, tmp: Path) -> list[str]:
+        out = [] if "--out" in extra else ["--out", str(tmp / "ev")]
+        return ["evaluate", "--expert", "--test", str(data), *extra, *out]
+
+    return build
+
+
+def _repro(*extra: str) -> Callable[[Path, Path], list[str]]:
+    def build(_: Path, tmp: Path) -> list[str]:
+        out = [] if "--out" in extra else ["--out", str(tmp / "rp")]
+        return ["reproduce", "--task", "table_lift", "--scale", "small", *extra, *out]
+
+    return build
+
+
+CASES: list[Case] = [
+    # generate: numbers out of range, nan, paths that cannot be written
+    ("generate", _gen("--demos", "-1"), "--demos must be between"),
+    ("generate", _gen("--demos", "0"), "--demos must be between"),
+    ("generate", _gen("--demos", HUGE), "--demos must be between"),
+    ("generate", _gen("--demos", "nan"), "invalid int value"),
+    ("generate", _gen("--seed", HUGE), "--seed must be between"),
+    ("generate", _gen("--seed", "-3"), "--seed must be between"),
+    ("generate", _gen("--workers", "0"), "--workers must be between"),
+    ("generate", _gen("--workers", HUGE), "--workers must be between"),
+    ("generate", _gen("--max-attempts", "0"), "--max-attempts must be between"),
+    ("generate", _gen("--shard", "0/0"), "--shard"),
+    ("generate", _gen("--shard", ""), "--shard"),
+    ("generate", _gen(out=""), "empty path"),
+    ("generate", _gen(out="/proc/x.h5"), "cannot write in /proc"),
+    ("generate", _gen(out="/sys/x.h5"), "cannot write in /sys"),
+    ("generate", lambda d, t: _gen(out=str(t))(d, t), "is a directory"),
+    ("generate", lambda d, t: _gen("--config", str(t / "no.yaml"))(d, t), "no such config"),
+    ("generate", lambda d, t: _gen("--config", str(t))(d, t), "no such config"),
+    # dataset tools
+    ("dataset", lambda d, t: ["dataset", "info", str(t / "missing.h5")], "no such file"),
+    ("dataset", lambda d, t: ["dataset", "info", str(t)], "is a directory"),
+    ("dataset", lambda d, t: ["dataset", "validate", ""], "empty path"),
+    ("dataset", lambda d, t: ["dataset", "merge", "--out", "/proc/m.h5", str(d)], "/proc"),
+    ("dataset", lambda d, t: ["dataset", "merge", "--out", str(t), str(d)], "expected one of"),
+    ("dataset", lambda d, t: ["dataset", "merge", "--out", str(d), str(d)], "already exists"),
+    ("dataset", lambda d, t: ["dataset", "replay", str(d), "--demo", "-1"], "no demo -1"),
+    ("dataset", lambda d, t: ["dataset", "replay", str(d), "--demo", HUGE], "no demo"),
+    ("dataset", lambda d, t: ["dataset", "replay", str(d), "--tolerance", "nan"], "--tolerance"),
+    ("dataset", lambda d, t: ["dataset", "replay", str(t / "x.h5")], "no such file"),
+    # pictures
+    (
+        "render",
+        lambda d, t: ["render", "--dataset", str(d), "--out", str(t / "a.gif"), "--width", "0"],
+        "--width must be between",
+    ),
+    (
+        "render",
+        lambda d, t: ["render", "--dataset", str(d), "--out", str(t / "a.gif"), "--height", "-5"],
+        "--height must be between",
+    ),
+    (
+        "render",
+        lambda d, t: ["render", "--dataset", str(d), "--out", str(t / "a.gif"), "--width", HUGE],
+        "--width must be between",
+    ),
+    (
+        "render",
+        lambda d, t: ["render", "--dataset", str(d), "--out", str(t / "a.gif"), "--fps", "0"],
+        "--fps must be",
+    ),
+    (
+        "render",
+        lambda d, t: ["render", "--dataset", str(d), "--out", str(t / "a.gif"), "--fps", "nan"],
+        "--fps must be",
+    ),
+    ("render", lambda d, t: ["render", "--dataset", str(d), "--out", str(t / "a")], "no extension"),
+    ("render", lambda d, t: ["render", "--dataset", str(d), "--out", str(d)], "expected one of"),
+    ("render", lambda d, t: ["render", "--dataset", str(d), "--out", "/sys/a.gif"], "/sys"),
+    (
+        "render",
+        lambda d, t: ["render", "--dataset", str(t / "x.h5"), "--out", str(t / "a.gif")],
+        "no such file",
+    ),
+    (
+        "render",
+        lambda d, t: ["render", "--dataset", str(d), "--out", str(t / "a.gif"), "--demo", "-1"],
+        "no demo -1",
+    ),
+    ("plot", lambda d, t: ["plot", "--dataset", str(d), "--out", str(t / "p.xyz")], "'.xyz'"),
+    ("plot", lambda d, t: ["plot", "--dataset", str(d), "--out", ""], "empty path"),
+    ("plot", lambda d, t: ["plot", "--dataset", str(d), "--out", "/proc/p.png"], "/proc"),
+    (
+        "plot",
+        lambda d, t: ["plot", "--dataset", str(t), "--out", str(t / "p.png")],
+        "is a directory",
+    ),
+    (
+        "plot",
+        lambda d, t: ["plot", "--dataset", str(d), "--out", str(t / "p.png"), "--demo", HUGE],
+        "no demo",
+    ),
+    # sweeps
+    (
+        "sweep",
+        lambda d, t: ["sweep", "run", str(t / "no.yaml"), "--trials", "2"],
+        "no such search-space",
+    ),
+    ("sweep", lambda d, t: ["sweep", "run", str(t), "--trials", "2"], "no such search-space"),
+    (
+        "sweep",
+        lambda d, t: ["sweep", str(ROOT / "sweeps/table_lift/multi.yaml"), "--trials", "0"],
+        "--trials must be at least 1",
+    ),
+    (
+        "sweep",
+        lambda d, t: [
+            "sweep",
+            str(ROOT / "sweeps/table_lift/multi.yaml"),
+            "--trials",
+            "2",
+            "--workers",
+            "0",
+        ],
+        "--workers must be at least 1",
+    ),
+    (
+        "sweep",
+        lambda d, t: [
+            "sweep",
+            str(ROOT / "sweeps/table_lift/multi.yaml"),
+            "--trials",
+            "2",
+            "--storage",
+            "",
+        ],
+        "--storage is empty",
+    ),
+    (
+        "sweep",
+        lambda d, t: [
+            "sweep",
+            str(ROOT / "sweeps/table_lift/multi.yaml"),
+            "--trials",
+            "2",
+            "--storage",
+            "sqlite://",
+        ],
+        "in-memory",
+    ),
+    (
+        "sweep",
+        lambda d, t: [
+            "sweep",
+            str(ROOT / "sweeps/table_lift/multi.yaml"),
+            "--trials",
+            "2",
+            "--storage",
+            "nosuch://h/x",
+        ],
+        "unknown database kind",
+    ),
+    (
+        "sweep",
+        lambda d, t: ["sweep", "summary", "--storage", str(t / "none.db")],
+        "no study storage",
+    ),
+    (
+        "sweep",
+        lambda d, t: ["sweep", "best", "--storage", str(t / "x.log"), "--out", str(t / "b.yaml")],
+        "no study storage",
+    ),
+    ("sweep", lambda d, t: ["sweep", "best", "--out", ""], "empty path"),
+    # report, evaluate, reproduce
+    ("report", lambda d, t: ["report", str(t / "none"), "--out", str(t / "r")], "none"),
+    ("report", lambda d, t: ["report", str(t), "--out", "/proc/r"], "/proc"),
+    ("report", lambda d, t: ["report", str(t), "--out", str(d)], "not a directory"),
+    ("report", lambda d, t: ["report", str(t), "--out", ""], "empty path"),
+    ("evaluate", _eval("--samples", "0"), "--samples must be between"),
+    ("evaluate", _eval("--workers", "0"), "--workers must be between"),
+    ("evaluate", _eval("--gifs", "-1"), "--gifs must be between"),
+    ("evaluate", _eval("--seed", "-1"), "--seed must be between"),
+    ("evaluate", _eval("--max-starts", "0"), "--max-starts must be at least 1"),
+    ("evaluate", _eval("--out", "/proc/e"), "/proc"),
+    ("evaluate", _eval("--out", ""), "empty path"),
+    (
+        "evaluate",
+        lambda d, t: ["evaluate", "--expert", "--test", str(t / "x.h5"), "--out", str(t / "e")],
+        "no such file",
+    ),
+    (
+        "evaluate",
+        lambda d, t: ["evaluate", "--ckpt", str(t / "x.ckpt"), "--test", str(d)],
+        "no such checkpoint",
+    ),
+    (
+        "evaluate",
+        lambda d, t: ["evaluate", "--ckpt", str(t), "--test", str(d), "--out", str(t / "e")],
+        "no such checkpoint",
+    ),
+    ("reproduce", _repro("--samples", "0"), "--samples must be between"),
+    ("reproduce", _repro("--gifs", "-1"), "--gifs must be between"),
+    ("reproduce", _repro("--workers", "0"), "--workers must be between"),
+    ("reproduce", _repro("--jobs", HUGE), "--jobs must be between"),
+    ("reproduce", _repro("--seed", "-1"), "--seed must be between"),
+    ("reproduce", _repro("--out", "/proc/r"), "/proc"),
+    ("reproduce", _repro("--out", ""), "empty path"),
+    ("reproduce", _repro("--data-dir", "/sys/d"), "/sys"),
+    ("reproduce", _repro("--budget", "gru_gru=1"), "--budget"),
+    ("reproduce", _repro("--budget", "nosuch=00:00:01:00"), "no such model"),
+    ("reproduce", _repro("--variants", "transformer"), "unknown transformer"),
+    ("reproduce", lambda d, t: _repro("--conf-dir", str(t / "none"))(d, t), "--conf-dir"),
+    # training (LightningCLI)
+    ("fit", _fit("fit", "--trainer.max_epochs", "nan"), "trainer.max_epochs"),
+    ("fit", _fit("fit", "--seed_everything", "-1"), "--seed_everything must be between"),
+    ("fit", _fit("fit", "--seed_everything", HUGE), "--seed_everything must be between"),
+    ("fit", _fit("fit", "--data.batch_size", "0"), "batch_size must be at least 1"),
+    ("fit", _fit("fit", "--data.train_path", "/nonexistent/train.h5"), "no such file"),
+    ("fit", _fit("fit", "--ckpt_path", "/proc"), "a directory"),
+    ("fit", lambda d, t: ["fit", "-c", str(t / "none.yaml")], "none.yaml"),
+    ("validate", _fit("validate", "--ckpt_path", "/nonexistent.ckpt"), "no such checkpoint"),
+    ("test", _fit("test", "--ckpt_path", "/proc"), "a directory"),
+    ("predict", _fit("predict", "--nonsense", "1"), "unrecognized arguments"),
+]
+
+
+def test_every_command_has_cases() -> None:
+    parser = build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    named = set(commands.choices) | set(LIGHTNING_COMMANDS)
+    assert named == {command for command, _, _ in CASES}
+
+
+@pytest.mark.parametrize(
+    ("command", "build", "fragment"), CASES, ids=[f"{c[0]}-{i}" for i, c in enumerate(CASES)]
+)
+def test_bad_input_is_one_error_line(
+    command: str, build, fragment: str, table_lift_test: Path, tmp_path: Path, capsys
+) -> None:
+    argv = build(table_lift_test, tmp_path)
+    # Lightning's handlers keep the stderr of the test that first logged; point them here.
+    for name in [n for n in logging.root.manager.loggerDict if n.startswith("lightning")]:
+        for handler in logging.getLogger(name).handlers:
+            if isinstance(handler, logging.StreamHandler):
+                handler.stream = sys.stderr  # setStream would flush the closed one
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    captured = capsys.readouterr()
+    assert code not in (0, None), f"{argv} exited 0"
+    assert "Traceback" not in captured.err, captured.err
+    # Lightning's own INFO lines (the seed it set) may precede the error; they are not errors.
+    lines = [line for line in captured.err.splitlines() if line.strip() and "INFO" not in line]
+    assert len(lines) == 1, captured.err
+    assert "error:" in lines[0] and fragment in lines[0], lines[0]
