@@ -337,7 +337,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         def step(done: int, total: int, label: str) -> None:
             progress.update(bar, completed=done, total=total, description=f"reproduce: {label}")
 
-        Reproduction(request, say=progress.console.print, step=step).run()
+        Reproduction(request, step=step).run()  # print() goes above the live bar
     return 0
 
 
