@@ -145,3 +145,29 @@ def test_file_storages_are_found_again_under_the_same_name(tmp_path: Path, name:
     optuna.create_study(storage=storage, study_name="s")
     assert storage_file(url) == Path(text) and Path(text).is_file()
     assert S.study_names(open_storage(normalize_url(url))) == ["s"]
+
+
+def test_an_interrupted_trial_is_logged_without_its_traceback() -> None:
+    """Ctrl-C of a sweep: optuna logs each worker's interrupted trial with the traceback of the
+    KeyboardInterrupt; the sweep's filter keeps the line and drops the traceback."""
+    import io
+    import logging
+
+    from hdril.sweep.workers import _NoInterruptTraceback
+
+    stream = io.StringIO()
+    handler = logging.StreamHandler(stream)
+    handler.addFilter(_NoInterruptTraceback())
+    logger = logging.getLogger("hdril.test.interrupted")
+    logger.addHandler(handler)
+    try:
+        for error in (KeyboardInterrupt(), ValueError("real")):
+            try:
+                raise error
+            except BaseException:
+                logger.warning("Trial 0 failed", exc_info=True)
+    finally:
+        logger.removeHandler(handler)
+    text = stream.getvalue()
+    assert "Trial 0 failed (interrupted)" in text
+    assert text.count("Traceback") == 1 and "ValueError: real" in text

@@ -78,6 +78,18 @@ def study_root(run_root: str | Path, study: str) -> Path:
     return Path(run_root) / "sweeps" / study
 
 
+class _NoInterruptTraceback(logging.Filter):
+    """Optuna logs the traceback of whatever ended a trial; for Ctrl-C that is one traceback per
+    worker of no use to anyone (the trial is failed and its place run again on resume)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info and isinstance(record.exc_info[1], KeyboardInterrupt):
+            record.exc_info = None
+            record.exc_text = None
+            record.msg = f"{record.msg} (interrupted)"
+        return True
+
+
 @contextmanager
 def _trial_environment(threads: int | None) -> Any:
     """Torch threads and quiet Lightning logs for the trials in this process; restored after."""
@@ -89,6 +101,12 @@ def _trial_environment(threads: int | None) -> Any:
         torch.set_num_threads(threads)
     for name in _QUIET_LOGGERS:
         logging.getLogger(name).setLevel(logging.WARNING)
+    import optuna  # noqa: F401  (its log handler exists once it is imported)
+
+    quiet = _NoInterruptTraceback()
+    optuna_handlers = list(logging.getLogger("optuna").handlers)
+    for handler in optuna_handlers:
+        handler.addFilter(quiet)
     added = None
     if not log.handlers:
         added = logging.StreamHandler(sys.stderr)
@@ -98,6 +116,8 @@ def _trial_environment(threads: int | None) -> Any:
     try:
         yield
     finally:
+        for handler in optuna_handlers:
+            handler.removeFilter(quiet)
         torch.set_num_threads(before_threads)
         for name, level in before_levels.items():
             logging.getLogger(name).setLevel(level)
