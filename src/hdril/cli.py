@@ -1,4 +1,4 @@
-"""The ``hdril`` command: data generation, dataset tools and pictures.
+"""The hdril command: data, training, evaluation, sweeps and reports for HDR-IL.
 
 Each sub-command is a thin layer over a library function; errors in the user's input surface as
 one ``hdril: error: ...`` line and exit status 2 (1 for a dataset that fails validation).
@@ -7,13 +7,23 @@ one ``hdril: error: ...`` line and exit status 2 (1 for a dataset that fails val
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
-from hdril.errors import HdrilError
+from hdril.errors import HdrilError, WriteFailed
+from hdril.paths import check_output_path, path_arg
+
+MAX_PIXELS = 4096  # the tiny renderer aborts the process on frames it cannot allocate
+ALLOW_HELP = (
+    "also load checkpoints of this model class (pkg.mod.Class or pkg.mod.*) that is not "
+    "hdril's own; only for files you trust (also: HDRIL_ALLOW_CLASS)"
+)
+PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
 
 
 def _load_yaml(path: Path) -> dict[str, Any]:
@@ -34,6 +44,14 @@ def _load_yaml(path: Path) -> dict[str, Any]:
 
 
 # -- generate ---------------------------------------------------------------------------------
+class OneLineErrorParser(argparse.ArgumentParser):
+    """A usage mistake is one line naming it and where to look, not the whole usage text."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def cmd_generate(args: argparse.Namespace) -> int:
     from rich.progress import (
         BarColumn,
@@ -93,9 +111,12 @@ def cmd_generate(args: argparse.Namespace) -> int:
         rate = f"{100 * successes / attempts:.1f}%" if attempts else "-"
         progress.update(bar, completed=done, total=total, rate=rate, speed=speed)
 
+    def notice(text: str) -> None:
+        print(f"hdril: note: {text}", file=sys.stderr)
+
     try:
         with progress:
-            result = generate(request, report)
+            result = generate(request, report, notice)
     except KeyboardInterrupt:
         print(
             f"interrupted: {request.out} keeps every demo written so far; run the same "
@@ -179,6 +200,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_merge(args: argparse.Namespace) -> int:
     from hdril.data.merge import merge_datasets
 
+    check_output_path(args.out, "--out", suffixes=(".h5", ".hdf5"))
     meta = merge_datasets(
         [Path(p) for p in args.shards], Path(args.out), allow_incomplete=args.allow_incomplete
     )
@@ -189,6 +211,8 @@ def cmd_merge(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     from hdril.data.replay import resimulate
 
+    if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
+        raise HdrilError(f"--tolerance must be a finite number >= 0, got {args.tolerance}")
     result = resimulate(Path(args.path), args.demo)
     verdict = "identical" if result.max_abs_difference == 0.0 else "DIFFERENT"
     print(
@@ -203,6 +227,14 @@ def cmd_render(args: argparse.Namespace) -> int:
     from hdril.data.replay import render_demo
     from hdril.sim.render import Camera
 
+    for option, value in (("--width", args.width), ("--height", args.height)):
+        if not 16 <= value <= MAX_PIXELS:
+            raise HdrilError(f"{option} must be between 16 and {MAX_PIXELS} pixels, got {value}")
+    if not (math.isfinite(args.fps) and 0 < args.fps <= 100):
+        raise HdrilError(f"--fps must be a number in (0, 100], got {args.fps}")
+    out = check_output_path(args.out, "--out", overwrite=True, suffixes=(".gif",))
+    if Path(args.dataset).exists() and out.resolve() == Path(args.dataset).resolve():
+        raise HdrilError(f"--out {out} is the dataset itself; give a .gif path")
     camera = Camera(width=args.width, height=args.height)
     out = render_demo(Path(args.dataset), args.demo, Path(args.out), camera=camera, fps=args.fps)
     print(f"{out}: wrote GIF of demo {args.demo}")
@@ -213,10 +245,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from hdril.data.reader import DemoDataset
     from hdril.report.plots import plot_demo_trajectories
 
+    out = check_output_path(args.out, "--out", overwrite=True, suffixes=PLOT_SUFFIXES)
     ds = DemoDataset(args.dataset)
     demo = ds.demo(args.demo)
     title = f"{ds.meta.task} {ds.meta.split} demo {args.demo} (index {int(demo['index'])})"
-    out = plot_demo_trajectories(ds.meta, demo["states"], Path(args.out), title=title)
+    out = plot_demo_trajectories(ds.meta, demo["states"], out, title=title)
     print(f"{out}: wrote trajectory plot of demo {args.demo}")
     return 0
 
@@ -231,7 +264,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         markdown_report,
         parse_run,
     )
+    from hdril.models.loading import allow_classes
 
+    allow_classes(args.allow_class)
     if args.expert == bool(args.ckpt):
         raise HdrilError("give either --ckpt (a trained model) or --expert")
     ckpt = Path(args.ckpt) if args.ckpt else None
@@ -243,6 +278,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         out = evaluation_dir(run_of(ckpt))
     else:
         raise HdrilError("--expert needs --out (there is no run directory to write into)")
+    check_output_path(out, "--out", directory=True)
+    if ckpt is not None and not ckpt.is_file():
+        raise HdrilError(f"--ckpt {ckpt}: no such checkpoint file")
+    if args.planner and not Path(args.planner).is_file():
+        raise HdrilError(f"--planner {args.planner}: no such checkpoint file")
     request = EvaluationRequest(
         test_path=Path(args.test),
         out=out,
@@ -257,7 +297,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         max_starts=args.max_starts,
         task=args.task,
     )
-    result = evaluate(request, overwrite=args.overwrite)
+    request.check()
+    with _stage_bars(quiet=args.quiet) as progress:
+        result = evaluate(request, overwrite=args.overwrite, progress=progress)
     print(markdown_report([parse_run(result, out)]))
     print(f"{out}: {EVALUATION_FILE}, {REPORT_FILE}, {PROJECTIONS_FILE}")
     return 0
@@ -277,6 +319,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         task=args.task,
         scale=args.scale,
         out=out,
+        conf_dir=Path(args.conf_dir) if args.conf_dir else None,
         data_dir=Path(args.data_dir) if args.data_dir else None,
         seed=args.seed,
         workers=args.workers,
@@ -287,15 +330,75 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         extra_fit_args=tuple(args.fit_arg),
         budgets=budgets,
     )
-    Reproduction(request).run()
+    request.check()
+    from rich.progress import Progress
+
+    with Progress(*_bar_columns(), disable=args.quiet, transient=False) as progress:
+        bar = progress.add_task("reproduce", total=None)
+
+        def step(done: int, total: int, label: str) -> None:
+            progress.update(bar, completed=done, total=total, description=f"reproduce: {label}")
+
+        Reproduction(request, step=step).run()  # print() goes above the live bar
     return 0
+
+
+def _bar_columns() -> tuple:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    return (
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    )
+
+
+class _stage_bars:
+    """One progress bar per evaluation stage (projections, rollouts...), with ETA, on stderr."""
+
+    def __init__(self, quiet: bool) -> None:
+        from rich.console import Console
+        from rich.progress import Progress
+
+        self._progress = Progress(
+            *_bar_columns(), disable=quiet, transient=False, console=Console(stderr=True)
+        )
+        self._bars: dict[str, Any] = {}
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if stage not in self._bars:
+            self._bars[stage] = self._progress.add_task(stage, total=total)
+        self._progress.update(self._bars[stage], completed=done, total=total)
+
+    def __enter__(self) -> _stage_bars:
+        self._progress.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._progress.__exit__(*exc)
 
 
 # -- report -----------------------------------------------------------------------------------
 def cmd_report(args: argparse.Namespace) -> int:
     from hdril.eval.results import load_runs
+    from hdril.models.loading import allow_classes
     from hdril.report.dashboard import ReportOptions, write_report
 
+    allow_classes(args.allow_class)
+    check_output_path(args.out, "--out", directory=True)
+    if args.wandb:
+        from hdril.optional import require
+
+        require("wandb", "wandb", "--wandb")
     runs = load_runs(args.runs, study=args.study)
     options = ReportOptions(
         max_gifs=args.max_gifs,
@@ -330,24 +433,31 @@ def build_parser() -> argparse.ArgumentParser:
     from hdril.sim.seeding import SPLITS
     from hdril.sim.tasks import TASKS
 
-    parser = argparse.ArgumentParser(
+    parser = OneLineErrorParser(
         prog="hdril",
         description=__doc__.splitlines()[0],
-        epilog="Training: hdril fit|validate|test|predict -c CONFIG.yaml (LightningCLI).",
+        epilog="hdril COMMAND --help describes each command; fit/validate/test/predict take "
+        "LightningCLI's options (-c CONFIG.yaml, --trainer.*, --model.*, --data.*).",
     )
     parser.add_argument("--version", action="version", version=f"hdril {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, text in LIGHTNING_HELP.items():
+        sub.add_parser(name, help=text, add_help=False)  # listed here; LightningCLI parses them
 
     g = sub.add_parser("generate", help="simulate seeded expert demonstrations into a dataset")
     g.add_argument("--task", required=True, choices=sorted(TASKS))
     g.add_argument("--split", required=True, choices=list(SPLITS))
     g.add_argument("--demos", type=int, required=True, help="demos in the split (all shards)")
-    g.add_argument("--out", required=True, help="dataset file (.h5); resumed if it exists")
+    g.add_argument(
+        "--out", type=path_arg, required=True, help="dataset file (.h5); resumed if it exists"
+    )
     g.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
     g.add_argument("--workers", type=int, default=1, help="simulator processes (default 1)")
     g.add_argument("--shard", default="1/1", help="K/N: generate the K-th of N disjoint shares")
     g.add_argument("--grasp-mode", choices=[m.value for m in GraspMode], default=None)
-    g.add_argument("--config", help="YAML with task_config / physics / rig overrides")
+    g.add_argument(
+        "--config", type=path_arg, help="YAML with task_config / physics / rig overrides"
+    )
     g.add_argument("--max-attempts", type=int, default=25, help="per demo before giving up")
     g.add_argument("--overwrite", action="store_true", help="replace an existing, different file")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -356,35 +466,35 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("dataset", help="inspect, check, merge and re-simulate dataset files")
     dsub = d.add_subparsers(dest="dataset_command", required=True, metavar="ACTION")
     info = dsub.add_parser("info", help="summary table of one or more files")
-    info.add_argument("paths", nargs="+")
+    info.add_argument("paths", type=path_arg, nargs="+")
     info.set_defaults(func=cmd_info)
     val = dsub.add_parser("validate", help="check layout, counts and every demo")
-    val.add_argument("paths", nargs="+")
+    val.add_argument("paths", type=path_arg, nargs="+")
     val.set_defaults(func=cmd_validate)
     merge = dsub.add_parser("merge", help="join shard files into one dataset")
-    merge.add_argument("shards", nargs="+")
-    merge.add_argument("--out", required=True)
+    merge.add_argument("shards", type=path_arg, nargs="+")
+    merge.add_argument("--out", type=path_arg, required=True)
     merge.add_argument("--allow-incomplete", action="store_true")
     merge.set_defaults(func=cmd_merge)
     replay = dsub.add_parser("replay", help="re-simulate one demo from its seed and compare")
-    replay.add_argument("path")
+    replay.add_argument("path", type=path_arg)
     replay.add_argument("--demo", type=int, default=0, help="position in index order")
     replay.add_argument("--tolerance", type=float, default=0.0)
     replay.set_defaults(func=cmd_replay)
 
     r = sub.add_parser("render", help="GIF of a stored demo (tiny renderer, headless)")
-    r.add_argument("--dataset", required=True)
+    r.add_argument("--dataset", type=path_arg, required=True)
     r.add_argument("--demo", type=int, default=0, help="position in index order")
-    r.add_argument("--out", required=True)
+    r.add_argument("--out", type=path_arg, required=True)
     r.add_argument("--fps", type=float, default=10.0)
     r.add_argument("--width", type=int, default=320)
     r.add_argument("--height", type=int, default=240)
     r.set_defaults(func=cmd_render)
 
     p = sub.add_parser("plot", help="PNG of one demo's state trajectories")
-    p.add_argument("--dataset", required=True)
+    p.add_argument("--dataset", type=path_arg, required=True)
     p.add_argument("--demo", type=int, default=0)
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", type=path_arg, required=True)
     p.set_defaults(func=cmd_plot)
 
     from hdril.sweep.command import add_sweep_parser
@@ -392,8 +502,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_sweep_parser(sub)
 
     rpt = sub.add_parser("report", help="HTML dashboard (and wandb runs) comparing evaluations")
-    rpt.add_argument("runs", nargs="+", help="evaluation dirs, or folders whose subfolders are")
-    rpt.add_argument("--out", required=True, help="folder for index.html (nothing goes outside)")
+    rpt.add_argument(
+        "runs", type=path_arg, nargs="+", help="evaluation dirs, or folders whose subfolders are"
+    )
+    rpt.add_argument(
+        "--out", type=path_arg, required=True, help="folder for index.html (nothing goes outside)"
+    )
     rpt.add_argument("--wandb", action="store_true", help="also log to wandb (offline default)")
     rpt.add_argument("--study", help="study name for grouping (default: the runs' folder name)")
     rpt.add_argument("--title", help="page title")
@@ -404,17 +518,22 @@ def build_parser() -> argparse.ArgumentParser:
     rpt.add_argument("--no-attention", action="store_true", help="skip loading checkpoints")
     rpt.add_argument("--max-gifs", type=int, default=6, help="rollout GIFs embedded per run")
     rpt.add_argument("--demo", type=int, default=0, help="test demo of the trajectory plots")
+    rpt.add_argument("--allow-class", action="append", default=[], metavar="CLASS", help=ALLOW_HELP)
     rpt.set_defaults(func=cmd_report)
 
     e = sub.add_parser(
         "evaluate", help="trajectory errors and closed-loop success of a model on a test file"
     )
     e.add_argument("--task", choices=sorted(TASKS), help="checked against the test file's task")
-    e.add_argument("--ckpt", help="dynamics-model checkpoint (single or Multi)")
-    e.add_argument("--planner", help="planner checkpoint: with a Multi model, that is HDR-IL")
+    e.add_argument("--ckpt", type=path_arg, help="dynamics-model checkpoint (single or Multi)")
+    e.add_argument(
+        "--planner", type=path_arg, help="planner checkpoint: with a Multi model, that is HDR-IL"
+    )
     e.add_argument("--expert", action="store_true", help="execute the demonstrations themselves")
-    e.add_argument("--test", required=True, help="held-out dataset file (.h5)")
-    e.add_argument("--out", help="evaluation directory (default: <run>/evaluation[-N])")
+    e.add_argument("--test", type=path_arg, required=True, help="held-out dataset file (.h5)")
+    e.add_argument(
+        "--out", type=path_arg, help="evaluation directory (default: <run>/evaluation[-N])"
+    )
     e.add_argument("--label", help="row name in tables (default from the variant)")
     e.add_argument("--samples", type=int, default=8, help="latent samples averaged (default 8)")
     e.add_argument("--seed", type=int, default=0, help="seed of the latent samples")
@@ -423,6 +542,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--gifs", type=int, default=0, help="render the first N rollouts as GIFs")
     e.add_argument("--max-starts", type=int, help="evaluate only the first N test starts")
     e.add_argument("--overwrite", action="store_true", help="replace an existing evaluation")
+    e.add_argument("--quiet", action="store_true", help="no progress bars")
+    e.add_argument("--allow-class", action="append", default=[], metavar="CLASS", help=ALLOW_HELP)
     e.set_defaults(func=cmd_evaluate)
 
     rp = sub.add_parser(
@@ -430,8 +551,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.add_argument("--task", required=True, choices=sorted(TASKS))
     rp.add_argument("--scale", required=True, choices=list(SCALES))
-    rp.add_argument("--out", help="output folder (default runs/reproduce/<task>-<scale>)")
-    rp.add_argument("--data-dir", help="where the train/test files live (default <out>/data)")
+    rp.add_argument(
+        "--out", type=path_arg, help="output folder (default runs/reproduce/<task>-<scale>)"
+    )
+    rp.add_argument(
+        "--data-dir", type=path_arg, help="where the train/test files live (default <out>/data)"
+    )
     rp.add_argument("--seed", type=int, default=0)
     rp.add_argument("--workers", type=int, default=2, help="simulator processes")
     rp.add_argument("--jobs", type=int, default=2, help="trainings run at once")
@@ -446,6 +571,12 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--gifs", type=int, default=1, help="rollout GIFs per variant")
     rp.add_argument("--fit-arg", action="append", default=[], help="extra hdril fit argument")
     rp.add_argument(
+        "--conf-dir",
+        type=path_arg,
+        help="variant configs to use (default: ./conf, else the installed copy)",
+    )
+    rp.add_argument("--quiet", action="store_true", help="no progress bar")
+    rp.add_argument(
         "--budget",
         action="append",
         default=[],
@@ -456,7 +587,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-LIGHTNING_COMMANDS = ("fit", "validate", "test", "predict")
+LIGHTNING_HELP = {
+    "fit": "train a model: hdril fit -c conf/<task>/<variant>.yaml (LightningCLI)",
+    "validate": "validation metrics of a checkpoint (--ckpt_path)",
+    "test": "test-set errors per primitive of a checkpoint (--ckpt_path)",
+    "predict": "predicted trajectories of a checkpoint into the run directory",
+}
+LIGHTNING_COMMANDS = tuple(LIGHTNING_HELP)
 
 
 def _run_lightning(argv: list[str]) -> int:
@@ -467,7 +604,19 @@ def _run_lightning(argv: list[str]) -> int:
     return int(lightning_main(argv) or 0)
 
 
+def _report(exc: HdrilError, own_process: bool) -> int:
+    print(f"hdril: error: {exc}", file=sys.stderr)
+    if isinstance(exc, WriteFailed) and own_process:
+        # HDF5 retries the failed buffers while the interpreter shuts down (pages of errors,
+        # sometimes a crash); the committed demos are on disk already, so leave at once.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(2)
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    own_process = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["sweep"]:
         from hdril.sweep.command import default_action
@@ -484,8 +633,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except HdrilError as exc:
-        print(f"hdril: error: {exc}", file=sys.stderr)
-        return 2
+        return _report(exc, own_process)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ import datetime as dt
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,7 +31,7 @@ import torch
 
 from hdril.control import execute_many
 from hdril.control.executor import RolloutResult
-from hdril.data.reader import DemoDataset
+from hdril.data.reader import DemoDataset, require_finite
 from hdril.data.schema import DatasetMeta
 from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
@@ -70,12 +71,14 @@ class EvaluationRequest:
     command: str = field(default_factory=lambda: shlex.join(["hdril", *sys.argv[1:]]))
 
     def check(self) -> None:
-        if self.samples < 1:
-            raise HdrilError(f"--samples must be at least 1, got {self.samples}")
-        if self.workers < 1:
-            raise HdrilError(f"--workers must be at least 1, got {self.workers}")
-        if self.gifs < 0:
-            raise HdrilError(f"--gifs must be >= 0, got {self.gifs}")
+        if not 1 <= self.samples <= 10_000:
+            raise HdrilError(f"--samples must be between 1 and 10000, got {self.samples}")
+        if not 1 <= self.workers <= 512:
+            raise HdrilError(f"--workers must be between 1 and 512, got {self.workers}")
+        if not 0 <= self.gifs <= 10_000:
+            raise HdrilError(f"--gifs must be between 0 and 10000, got {self.gifs}")
+        if not 0 <= self.seed <= 2**32 - 1:
+            raise HdrilError(f"--seed must be between 0 and {2**32 - 1}, got {self.seed}")
         if self.max_starts is not None and self.max_starts < 1:
             raise HdrilError(f"--max-starts must be at least 1, got {self.max_starts}")
         if self.planner is not None and self.checkpoint is None:
@@ -174,7 +177,16 @@ class Executed:
     frames: dict[int, list[np.ndarray]]  # test index -> GIF frames
 
 
-def project(request: EvaluationRequest, overwrite: bool = False) -> Projected:
+StageProgress = Callable[[str, int, int], None]  # stage, done, total
+
+
+def _stage(progress: StageProgress | None, stage: str) -> Callable[[int, int], None] | None:
+    return None if progress is None else (lambda done, total: progress(stage, done, total))
+
+
+def project(
+    request: EvaluationRequest, overwrite: bool = False, progress: StageProgress | None = None
+) -> Projected:
     """Read the test file and models, check they fit, and project every start."""
     request.check()
     dataset = DemoDataset(request.test_path)
@@ -184,6 +196,7 @@ def project(request: EvaluationRequest, overwrite: bool = False) -> Projected:
     arrays = dataset.load(("states", "primitive", "phase", "parameters"))
     if len(arrays) == 0:
         raise HdrilError(f"{request.test_path}: holds no demos")
+    require_finite(request.test_path, arrays, ("states", "parameters"))
     n = len(arrays) if request.max_starts is None else min(request.max_starts, len(arrays))
     demos, parameters, index = arrays.states[:n], arrays.parameters[:n], arrays.index[:n]
     true_primitive, true_phase = arrays.primitive[:n], arrays.phase[:n]
@@ -207,6 +220,10 @@ def project(request: EvaluationRequest, overwrite: bool = False) -> Projected:
         k = spec.observed
         for i in range(n):
             projections.append(projector.project(demos[i, :k], seed=request.seed + int(index[i])))
+            if progress:
+                progress("project", i + 1, n)
+            if progress:
+                progress("project", i + 1, n)
         if not all(np.isfinite(p.executed).all() for p in projections):
             raise HdrilError(
                 f"{request.checkpoint}: the model's projections hold NaN or infinite values "
@@ -234,11 +251,15 @@ def project(request: EvaluationRequest, overwrite: bool = False) -> Projected:
     )
 
 
-def execute(request: EvaluationRequest, projected: Projected) -> Executed:
+def execute(
+    request: EvaluationRequest, projected: Projected, progress: StageProgress | None = None
+) -> Executed:
     """Track every projection in the simulator: open loop, re-planned, and the GIFs asked for."""
     p, meta = projected, projected.meta
     jobs = p.jobs()
-    open_loop = list(execute_many(meta, jobs, workers=request.workers))
+    open_loop = list(
+        execute_many(meta, jobs, workers=request.workers, progress=_stage(progress, "open loop"))
+    )
     replanned = None
     if request.replan and p.model is not None and p.model.per_primitive:
         assert request.checkpoint is not None
@@ -251,20 +272,28 @@ def execute(request: EvaluationRequest, projected: Projected) -> Executed:
             )
             for i in range(p.num_starts)
         ]
-        replanned = list(
-            replan_many(
-                meta,
-                request.checkpoint,
-                request.planner,
-                replan_jobs,
-                samples=request.samples,
-                seed=request.seed,
-                workers=request.workers,
-            )
-        )
+        replanned = []
+        for result in replan_many(
+            meta,
+            request.checkpoint,
+            request.planner,
+            replan_jobs,
+            samples=request.samples,
+            seed=request.seed,
+            workers=request.workers,
+        ):
+            replanned.append(result)
+            if progress:
+                progress("re-planned", len(replanned), p.num_starts)
     frames: dict[int, list[np.ndarray]] = {}
     if request.gifs:
-        rendered = execute_many(meta, jobs[: request.gifs], workers=request.workers, render=True)
+        rendered = execute_many(
+            meta,
+            jobs[: request.gifs],
+            workers=request.workers,
+            render=True,
+            progress=_stage(progress, "gifs"),
+        )
         for job, result in zip(jobs, rendered):
             if result.frames:
                 frames[job[0]] = result.frames
@@ -339,11 +368,17 @@ def record(
     }
 
 
-def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, Any]:
-    """Run the evaluation and write its directory; returns the ``evaluation.json`` content."""
+def evaluate(
+    request: EvaluationRequest, overwrite: bool = False, progress: StageProgress | None = None
+) -> dict[str, Any]:
+    """Run the evaluation and write its directory; returns the ``evaluation.json`` content.
+
+    ``progress`` hears (stage, done, total) after every projection and rollout, stages being
+    ``project``, ``open loop``, ``re-planned`` and ``gifs``.
+    """
     started = time.perf_counter()
-    projected = project(request, overwrite)
-    executed = execute(request, projected)
+    projected = project(request, overwrite, progress)
+    executed = execute(request, projected, progress)
     content = record(request, projected, executed, time.perf_counter() - started)
     p = projected
     trajectories = results.Projections(

@@ -26,6 +26,7 @@ import numpy as np
 
 from hdril.errors import HdrilError
 from hdril.eval.stats import wilson_interval
+from hdril.jsonsafe import number_or_nan, write_json
 from hdril.models.catalog import is_reference
 from hdril.run_dirs import Curves, has_curves, load_curves, seed_name, train_seed
 
@@ -239,8 +240,8 @@ def _errors(value: Any, where: str) -> ErrorTable | None:
         raise HdrilError(f"{where}: 'errors' must be an object or null")
     ctx = f"{where}: errors"
     names = tuple(str(n) for n in _need(value, "names", ctx))
-    mean = tuple(float(v) for v in _need(value, "mean_cm", ctx))
-    std = tuple(float(v) for v in _need(value, "std_cm", ctx))
+    mean = tuple(number_or_nan(v) for v in _need(value, "mean_cm", ctx))
+    std = tuple(number_or_nan(v) for v in _need(value, "std_cm", ctx))
     if not (len(names) == len(mean) == len(std)):
         raise HdrilError(
             f"{ctx}: names, mean_cm and std_cm differ in length "
@@ -251,8 +252,12 @@ def _errors(value: Any, where: str) -> ErrorTable | None:
         names=names,
         mean_cm=mean,
         std_cm=std,
-        all_mean_cm=float(_number(_need(value, "all_mean_cm", ctx), ctx, "all_mean_cm") or 0.0),
-        all_std_cm=float(_number(_need(value, "all_std_cm", ctx), ctx, "all_std_cm") or 0.0),
+        all_mean_cm=number_or_nan(
+            _number(_need(value, "all_mean_cm", ctx), ctx, "all_mean_cm", allow_none=True)
+        ),
+        all_std_cm=number_or_nan(
+            _number(_need(value, "all_std_cm", ctx), ctx, "all_std_cm", allow_none=True)
+        ),
     )
 
 
@@ -480,7 +485,7 @@ def write_evaluation(
     for index, frames in (gifs or {}).items():
         _write_gif(out / gif_name(index), frames)
     save_projections(out / PROJECTIONS_FILE, projections)
-    (out / EVALUATION_FILE).write_text(json.dumps(record, indent=2) + "\n")
+    write_json(out / EVALUATION_FILE, record)
     (out / REPORT_FILE).write_text(markdown_report([parse_run(record, out)]))
 
 

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 from hdril.errors import HdrilError
+from hdril.paths import path_arg
 
 ACTIONS = ("run", "best", "summary")
 
@@ -45,7 +45,9 @@ def add_sweep_parser(sub: Any) -> None:
     ssub = s.add_subparsers(dest="sweep_command", required=True, metavar="ACTION")
 
     run = ssub.add_parser("run", help="run or resume a study (hdril sweep SPACE.yaml ...)")
-    run.add_argument("space", help="search-space file, e.g. sweeps/table_lift/multi.yaml")
+    run.add_argument(
+        "space", type=path_arg, help="search-space file, e.g. sweeps/table_lift/multi.yaml"
+    )
     run.add_argument("--trials", type=int, required=True, help="trials the study should hold")
     run.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     run.add_argument("--threads", type=int, help="torch threads per worker (default cores/W)")
@@ -68,7 +70,9 @@ def add_sweep_parser(sub: Any) -> None:
 
     best = ssub.add_parser("best", help="write the best trial as a config for hdril fit")
     _storage_args(best)
-    best.add_argument("--out", required=True, help="config file to write, e.g. conf/best.yaml")
+    best.add_argument(
+        "--out", type=path_arg, required=True, help="config file to write, e.g. conf/best.yaml"
+    )
     best.add_argument("--trial", type=int, help="export this complete trial instead of the best")
     best.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     best.set_defaults(func=cmd_sweep_best)
@@ -87,13 +91,15 @@ def _print_summary(study: Any) -> None:
 
 
 def _load(args: argparse.Namespace) -> Any:
-    from hdril.sweep.storage import default_storage, normalize_url, open_storage
+    from hdril.sweep.storage import default_storage, normalize_url, open_storage, storage_file
     from hdril.sweep.study import load_existing
 
-    url = normalize_url(args.storage or default_storage(args.run_root))
-    for prefix in ("sqlite:///", "journal:"):
-        if url.startswith(prefix) and not Path(url.removeprefix(prefix)).is_file():
-            raise HdrilError(f"no study storage at {url.removeprefix(prefix)} (pass --storage)")
+    url = normalize_url(
+        args.storage if args.storage is not None else default_storage(args.run_root)
+    )
+    local = storage_file(url)
+    if local is not None and not local.is_file():
+        raise HdrilError(f"no study storage at {local} (pass --storage)")
     return load_existing(open_storage(url, heartbeat=False), args.study, url)
 
 

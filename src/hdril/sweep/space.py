@@ -34,7 +34,7 @@ import math
 import re
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -277,6 +277,13 @@ def _check_reserved(keys: Sequence[str], where: str) -> None:
             )
 
 
+# What the dynamics models and the planner log (hdril.models.base, hdril.models.planner); a
+# misspelt name would otherwise surface only after the first trial's first validation epoch.
+LOGGED_METRIC = re.compile(
+    r"(train|val)/(loss|recon|free_mse|accuracy)|val/err_cm(_std|_phase|_phase_std)?/\w+"
+)
+
+
 def parse_space(data: Any, source: str) -> SearchSpace:
     """Check a loaded space file's structure and ranges (not yet its keys: see below)."""
     if not isinstance(data, Mapping):
@@ -293,6 +300,11 @@ def parse_space(data: Any, source: str) -> SearchSpace:
     metric = data.get("metric", "val/err_cm/all")
     if not isinstance(metric, str) or not metric:
         raise HdrilError(f"{source}: 'metric' must be a logged metric name such as val/loss")
+    if not LOGGED_METRIC.fullmatch(metric):
+        raise HdrilError(
+            f"{source}: metric {metric!r} is not one the models log; e.g. val/err_cm/all, "
+            "val/loss, val/err_cm/<primitive>, val/accuracy (planner)"
+        )
     direction = data.get("direction", "minimize")
     if direction not in ("minimize", "maximize"):
         raise HdrilError(f"{source}: 'direction' must be minimize or maximize, got {direction!r}")
@@ -343,20 +355,25 @@ def load_space(path: str | Path) -> SearchSpace:
     """Read and check a space file; its base and trial configs must exist."""
     import yaml
 
-    path = Path(path)
+    from hdril.resources import resolve_shipped
+
+    path = resolve_shipped(path)  # sweeps/<task>/x.yaml is also found in an installed hdril
     if not path.is_file():
         raise HdrilError(f"{path}: no such search-space file")
     try:
         data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise HdrilError(f"{path}: invalid YAML ({exc})") from None
     space = parse_space(data, str(path))
-    for config in (space.base, *space.trial_configs):
+    base, *trial_configs = (str(resolve_shipped(c)) for c in (space.base, *space.trial_configs))
+    for config in (base, *trial_configs):
         if not Path(config).is_file():
             raise HdrilError(
                 f"{path}: config {config} not found (paths in a space file are relative to the "
                 "directory hdril runs from)"
             )
+    if (base, tuple(trial_configs)) != (space.base, tuple(space.trial_configs)):
+        space = replace(space, base=base, trial_configs=tuple(trial_configs))
     return space
 
 
