@@ -212,6 +212,9 @@ CASES: list[Case] = [
         "no study storage",
     ),
     ("sweep", lambda d, t: ["sweep", "best", "--out", ""], "empty path"),
+    ("sweep", lambda d, t: ["sweep", "best", "--out", "/proc/b.yaml"], "/proc"),
+    ("sweep", lambda d, t: ["sweep", "best", "--out", str(t)], "expected one of .yaml"),
+    ("sweep", lambda d, t: ["sweep", "best", "--out", str(d)], "expected one of .yaml"),
     # report, evaluate, reproduce
     ("report", lambda d, t: ["report", str(t / "none"), "--out", str(t / "r")], "none"),
     ("report", lambda d, t: ["report", str(t), "--out", "/proc/r"], "/proc"),

@@ -199,3 +199,25 @@ def test_nan_checkpoint_weights_are_reported(
     torch.save(ckpt, broken)
     with pytest.raises(HdrilError, match="NaN"):
         evaluate(EvaluationRequest(table_lift_test, tmp_path / "nan", checkpoint=broken))
+
+
+def test_progress_is_reported_per_stage_and_nan_test_data_is_refused(
+    table_lift_test: Path, tmp_path: Path
+) -> None:
+    import h5py
+
+    from hdril.data.reader import DemoDataset
+    from hdril.errors import DatasetError
+
+    seen: list[tuple[str, int, int]] = []
+    request = EvaluationRequest(table_lift_test, tmp_path / "ev", max_starts=2)
+    evaluate(request, progress=lambda stage, done, total: seen.append((stage, done, total)))
+    assert seen == [("open loop", 1, 2), ("open loop", 2, 2)]
+    bad = tmp_path / "nan.h5"
+    bad.write_bytes(table_lift_test.read_bytes())
+    with h5py.File(bad, "r+") as f:
+        f["demos/parameters"][0, 1] = float("nan")
+    index = int(DemoDataset(bad).load().index[0])
+    with pytest.raises(DatasetError, match=rf"non-finite parameters in demos \[{index}\]"):
+        evaluate(EvaluationRequest(bad, tmp_path / "ev2"))
+    assert not (tmp_path / "ev2").exists()

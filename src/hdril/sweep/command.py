@@ -138,8 +138,12 @@ def cmd_sweep_run(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep_best(args: argparse.Namespace) -> int:
+    from hdril.paths import check_output_path
     from hdril.sweep.results import export_best
 
+    check_output_path(
+        args.out, "--out", overwrite=True, suffixes=(".yaml", ".yml")
+    )  # exists: below
     study = _load(args)
     out = export_best(study, args.out, number=args.trial, overwrite=args.overwrite)
     print(
