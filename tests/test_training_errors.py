@@ -12,7 +12,7 @@ import torch
 from hdril.cli import main as hdril
 from hdril.errors import HdrilError
 from hdril.training import FiniteGuard
-from tests.models.test_cli import ROOT, _args
+from tests.test_training import ROOT, _args
 
 CONFIG = ROOT / "conf/table_lift/gru_gru.yaml"
 ONE_EPOCH = [
