@@ -252,7 +252,7 @@ CASES: list[Case] = [
     ("reproduce", _repro("--data-dir", "/sys/d"), "/sys"),
     ("reproduce", _repro("--budget", "gru_gru=1"), "--budget"),
     ("reproduce", _repro("--budget", "nosuch=00:00:01:00"), "no such model"),
-    ("reproduce", _repro("--variants", "transformer"), "unknown transformer"),
+    ("reproduce", _repro("--variants", "transformer"), "invalid choice: 'transformer'"),
     ("reproduce", lambda d, t: _repro("--conf-dir", str(t / "none"))(d, t), "--conf-dir"),
     # training (LightningCLI)
     ("fit", _fit("fit", "--trainer.max_epochs", "nan"), "trainer.max_epochs"),
@@ -282,15 +282,24 @@ def test_bad_input_is_one_error_line(
     command: str, build, fragment: str, table_lift_test: Path, tmp_path: Path, capsys
 ) -> None:
     argv = build(table_lift_test, tmp_path)
-    # Lightning's handlers keep the stderr of the test that first logged; point them here.
-    for name in [n for n in logging.root.manager.loggerDict if n.startswith("lightning")]:
-        for handler in logging.getLogger(name).handlers:
-            if isinstance(handler, logging.StreamHandler):
-                handler.stream = sys.stderr  # setStream would flush the closed one
+    # Lightning's handlers keep the stderr of the test that first logged; point them here for
+    # this test only (later tests must not inherit this test's capture, closed after it).
+    handlers = [
+        handler
+        for name in [n for n in logging.root.manager.loggerDict if n.startswith("lightning")]
+        for handler in logging.getLogger(name).handlers
+        if isinstance(handler, logging.StreamHandler)
+    ]
+    streams = [handler.stream for handler in handlers]
+    for handler in handlers:
+        handler.stream = sys.stderr  # setStream would flush the closed one
     try:
         code = main(argv)
     except SystemExit as exc:
         code = exc.code
+    finally:
+        for handler, stream in zip(handlers, streams):
+            handler.stream = stream
     captured = capsys.readouterr()
     assert code not in (0, None), f"{argv} exited 0"
     assert "Traceback" not in captured.err, captured.err

@@ -7,10 +7,10 @@ import shlex
 from pathlib import Path
 
 import pytest
-from hdril.lightning_cli import main as lightning_main
 
 from hdril.cli import LIGHTNING_COMMANDS, build_parser
 from hdril.sweep.command import default_action
+from hdril.training import main as lightning_main
 
 ROOT = Path(__file__).resolve().parents[1]
 
