@@ -16,7 +16,12 @@ from hdril.models import variants as V
 
 ROOT = Path(__file__).resolve().parents[2]
 OVERLAYS = ("trainer", "scale")  # partial configs laid over a variant's
-CONFIGS = sorted(p for p in (ROOT / "conf").glob("*/*.yaml") if p.parent.name not in OVERLAYS)
+BASELINES = ("average", "nearest", "ridge")  # closed-form, tested in test_baselines.py
+CONFIGS = sorted(
+    p
+    for p in (ROOT / "conf").glob("*/*.yaml")
+    if p.parent.name not in OVERLAYS and p.stem.removesuffix("_multi") not in BASELINES
+)
 TINY = [
     "--model.init_args.hidden_size", "8",
     "--model.init_args.encoder_fc_layers", "2",

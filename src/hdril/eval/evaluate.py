@@ -38,6 +38,7 @@ from hdril.eval.closed_loop import ReplanJob, replan_many
 from hdril.eval.projection import Projection, Projector, planner_accuracy
 from hdril.eval.stats import Rate
 from hdril.models.base import DynamicsModel
+from hdril.models.baselines import BASELINE_LABELS, TrajectoryBaseline
 from hdril.models.loading import load_checkpoint, run_of
 from hdril.models.metrics import grouped_error, tick_error_cm
 from hdril.models.planner import Planner
@@ -82,7 +83,11 @@ class EvaluationRequest:
             raise HdrilError("--planner needs a dynamics checkpoint (--ckpt) to plan for")
 
 
-def default_label(model: DynamicsModel | None, planner: Planner | None) -> str:
+# What a dynamics checkpoint may hold: a learned variant, or a closed-form baseline.
+Predictor = DynamicsModel | TrajectoryBaseline
+
+
+def default_label(model: Predictor | None, planner: Planner | None) -> str:
     if model is None:
         return "expert"
     names = {
@@ -95,6 +100,7 @@ def default_label(model: DynamicsModel | None, planner: Planner | None) -> str:
         "res_multi": "Res Multi",
         "int_multi": "Int Multi",
         "resint_multi": "ResInt Multi",
+        **BASELINE_LABELS,
     }
     variant = getattr(model, "variant", type(model).__name__)
     if planner is not None and variant == "resint_multi":
@@ -113,11 +119,11 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def _load_models(request: EvaluationRequest) -> tuple[DynamicsModel | None, Planner | None]:
+def _load_models(request: EvaluationRequest) -> tuple[Predictor | None, Planner | None]:
     model = planner = None
     if request.checkpoint is not None:
         loaded = load_checkpoint(request.checkpoint)
-        if not isinstance(loaded, DynamicsModel):
+        if not isinstance(loaded, DynamicsModel | TrajectoryBaseline):
             raise HdrilError(
                 f"{request.checkpoint}: a {type(loaded).__name__}, not a dynamics model "
                 "(pass a planner with --planner)"
@@ -295,6 +301,7 @@ def evaluate(request: EvaluationRequest, overwrite: bool = False) -> dict[str, A
         "success": success,
         "planner_accuracy": accuracy,
         "planner_confusion": confusion,
+        "baseline_fit": model.fit_report() if isinstance(model, TrajectoryBaseline) else None,
         "rollouts": rollouts,
         "command": request.command,
         "versions": package_versions(),

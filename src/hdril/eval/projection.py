@@ -22,6 +22,7 @@ import torch
 
 from hdril.errors import HdrilError
 from hdril.models.base import DynamicsModel
+from hdril.models.baselines import TrajectoryBaseline
 from hdril.models.planner import Planner
 
 
@@ -56,7 +57,8 @@ class Projector:
     """Predicts trajectories with a dynamics model and, for HDR-IL, a planner.
 
     Args:
-        dynamics: a trained dynamics model (single or Multi).
+        dynamics: a trained dynamics model (single or Multi), or a closed-form baseline
+            (``hdril.models.baselines``), which offers the same ``nets[p](seed, ...)`` call.
         planner: a trained planner; only with a Multi model (single models predict the whole
             demo at once, there is nothing to choose).
         samples: latent samples per segment; 1 uses the latent mean (deterministic).
@@ -66,7 +68,7 @@ class Projector:
 
     def __init__(
         self,
-        dynamics: DynamicsModel,
+        dynamics: DynamicsModel | TrajectoryBaseline,
         planner: Planner | None = None,
         samples: int = 1,
         seed: int = 0,

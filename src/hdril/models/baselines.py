@@ -1,0 +1,549 @@
+"""Closed-form baselines: the rows a learned dynamics model has to beat to have learned anything.
+
+A comparison of variants means little without the trivial answers beside it. On table lift most
+primitives look alike from every start once the table has been dragged to its canonical spot, so
+a model that predicts the training set's mean trajectory already scores well on them; only rows
+that beat these baselines show what the start state was used for. Three predictors, each fitted
+in closed form from the training split of the same DataModule the learned variants train on:
+
+* ``average``: the training demos' mean trajectory (in normalised units), the same for every
+  start;
+* ``nearest``: the training demo whose observed start is closest in normalised units (the
+  DataSpec's normalisation, so metres and quaternion components weigh alike), replayed;
+* ``ridge``: ridge regression from the normalised observed state(s), with an unpenalised bias,
+  to the whole normalised trajectory; the regularisation is chosen on the validation split from
+  a grid (the grid, the choice and every validation error are kept in the checkpoint).
+
+Each is a LightningModule whose "training" is one pass with no optimiser step (the fit happens
+in ``on_fit_start``), so ``hdril fit/test``, checkpoints, ``hdril evaluate``, ``hdril
+reproduce`` and the dashboard treat it like any variant. It exposes the same ``nets[p](seed,
+None, steps, ...)`` entry point the projection calls on a dynamics model. The ``Multi`` versions
+fit one such predictor per primitive window (seeded by the states before the primitive), which
+gives them a re-planned success rate too: in closed loop each primitive is re-predicted from
+the simulator's actual state.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import lightning as L
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from hdril.data.spec import DataSpec
+from hdril.errors import HdrilError
+from hdril.models.loading import CheckpointClassMixin
+from hdril.models.metrics import GroupedError, tick_error_cm
+
+# The baselines of every comparison (their Multi versions add "_multi"), in table order.
+BASELINES: tuple[str, ...] = ("average", "nearest", "ridge")
+# variant name -> table label
+BASELINE_LABELS: dict[str, str] = {
+    "average": "Average",
+    "nearest": "Nearest",
+    "ridge": "Ridge",
+    "average_multi": "Average Multi",
+    "nearest_multi": "Nearest Multi",
+    "ridge_multi": "Ridge Multi",
+}
+DEFAULT_RIDGE_GRID: tuple[float, ...] = (0.0, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4)
+
+Score = Callable[[np.ndarray, np.ndarray], float]  # (pred, target) normalised -> error (cm)
+
+
+# -- the closed-form fits, on plain arrays -------------------------------------------------------
+def average_fit(targets: np.ndarray) -> np.ndarray:
+    """The mean over demos of ``targets`` (n, m, F)."""
+    return np.asarray(targets, dtype=np.float64).mean(axis=0)
+
+
+def nearest_rows(train_seeds: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    """For each query seed (q, k, F), the row of the closest training seed (n, k, F), L2."""
+    a = np.asarray(train_seeds, dtype=np.float64).reshape(len(train_seeds), -1)
+    b = np.asarray(queries, dtype=np.float64).reshape(len(queries), -1)
+    distances = (b * b).sum(1)[:, None] - 2.0 * b @ a.T + (a * a).sum(1)[None, :]
+    return distances.argmin(axis=1)
+
+
+@dataclass(frozen=True)
+class RidgeSolution:
+    """``y ≈ x @ weight + bias`` for one regularisation strength."""
+
+    lam: float
+    weight: np.ndarray  # (d, o)
+    bias: np.ndarray  # (o,)
+
+
+def ridge_path(x: np.ndarray, y: np.ndarray, lambdas: Sequence[float]) -> list[RidgeSolution]:
+    """Ridge regressions of ``y`` (n, o) on ``x`` (n, d) with an unpenalised bias, one per lambda.
+
+    Centring removes the bias from the penalty; one SVD of the centred ``x`` then gives every
+    lambda's solution, ``V diag(s / (s² + λ)) Uᵀ y``. With λ = 0 that is the minimum-norm least
+    squares solution (``numpy.linalg.lstsq`` with a column of ones, when ``x`` has full rank);
+    singular values below a relative tolerance count as zero, so a constant feature gets weight 0.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if x.ndim != 2 or y.ndim != 2 or len(x) != len(y) or len(x) == 0:
+        raise HdrilError(f"ridge needs x (n, d) and y (n, o) with n > 0, got {x.shape}, {y.shape}")
+    if any(not math.isfinite(lam) or lam < 0 for lam in lambdas):
+        raise HdrilError(f"ridge lambdas must be finite and >= 0, got {list(lambdas)}")
+    x_mean, y_mean = x.mean(axis=0), y.mean(axis=0)
+    u, s, vt = np.linalg.svd(x - x_mean, full_matrices=False)
+    keep = s > s.max(initial=0.0) * max(x.shape) * np.finfo(np.float64).eps
+    uty = u.T @ (y - y_mean)
+    out = []
+    for lam in lambdas:
+        shrink = np.where(keep, s / np.where(keep, s * s + lam, 1.0), 0.0)
+        weight = vt.T @ (shrink[:, None] * uty)
+        out.append(RidgeSolution(float(lam), weight, y_mean - x_mean @ weight))
+    return out
+
+
+# -- one window's predictor ----------------------------------------------------------------------
+@dataclass
+class BaselineOutput:
+    """What the projection reads from a net's forward: the predicted (normalised) states."""
+
+    pred: Tensor  # (B, steps, F)
+
+
+class WindowPredictor(nn.Module):
+    """Predicts one window's ``steps`` normalised states from its normalised seed (B, k, F).
+
+    The fitted arrays are buffers, so they are saved in (and loaded from) the checkpoint; their
+    shapes depend on the data (the nearest neighbour keeps every training demo), so loading
+    resizes them to the stored shapes first.
+    """
+
+    buffers_fitted: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, steps: int, features: int) -> None:
+        super().__init__()
+        self.steps = steps
+        self.features = features
+        self.register_buffer("fitted", torch.zeros((), dtype=torch.bool))
+        self.register_load_state_dict_pre_hook(_resize_buffers)
+
+    def fit(
+        self,
+        seeds: np.ndarray,
+        targets: np.ndarray,
+        val_seeds: np.ndarray,
+        val_targets: np.ndarray,
+        score: Score,
+        index: np.ndarray,
+    ) -> None:
+        raise NotImplementedError
+
+    def predict(self, seed: Tensor) -> Tensor:
+        raise NotImplementedError
+
+    def forward(
+        self,
+        seed: Tensor,
+        target: Tensor | None = None,
+        steps: int | None = None,
+        teacher_forcing: bool = False,
+        sample: bool = False,
+        generator: torch.Generator | None = None,
+    ) -> BaselineOutput:
+        if not bool(self.fitted):
+            raise HdrilError(f"{type(self).__name__}: not fitted yet (run hdril fit first)")
+        if steps is not None and steps != self.steps:
+            raise HdrilError(
+                f"{type(self).__name__}: fitted to predict {self.steps} ticks, asked for {steps}"
+            )
+        return BaselineOutput(self.predict(seed).to(seed.dtype))
+
+    def _store(self, **arrays: np.ndarray) -> None:
+        for name, value in arrays.items():
+            tensor = torch.as_tensor(value)
+            tensor = tensor.float() if tensor.is_floating_point() else tensor.long()
+            setattr(self, name, tensor)
+        self.fitted.fill_(True)
+
+    def report(self) -> dict[str, Any]:
+        return {}
+
+
+def _resize_buffers(module: nn.Module, state_dict: dict[str, Tensor], prefix: str, *_: Any) -> None:
+    for name in list(module._buffers):
+        stored = state_dict.get(prefix + name)
+        if stored is not None and module._buffers[name] is not None:
+            module._buffers[name] = torch.empty_like(stored)
+
+
+class AverageWindow(WindowPredictor):
+    def __init__(self, steps: int, features: int) -> None:
+        super().__init__(steps, features)
+        self.register_buffer("mean", torch.zeros(steps, features))
+
+    def fit(
+        self,
+        seeds: np.ndarray,
+        targets: np.ndarray,
+        val_seeds: np.ndarray,
+        val_targets: np.ndarray,
+        score: Score,
+        index: np.ndarray,
+    ) -> None:
+        self._store(mean=average_fit(targets))
+
+    def predict(self, seed: Tensor) -> Tensor:
+        return self.mean.unsqueeze(0).expand(seed.shape[0], -1, -1)
+
+
+class NearestWindow(WindowPredictor):
+    def __init__(self, steps: int, features: int) -> None:
+        super().__init__(steps, features)
+        self.register_buffer("seeds", torch.zeros(0))
+        self.register_buffer("targets", torch.zeros(0))
+        self.register_buffer("demo_index", torch.zeros(0, dtype=torch.long))
+
+    def fit(
+        self,
+        seeds: np.ndarray,
+        targets: np.ndarray,
+        val_seeds: np.ndarray,
+        val_targets: np.ndarray,
+        score: Score,
+        index: np.ndarray,
+    ) -> None:
+        self._store(seeds=seeds, targets=targets, demo_index=np.asarray(index, dtype=np.int64))
+
+    def rows(self, seed: Tensor) -> Tensor:
+        """The training row nearest to each seed (B, k, F)."""
+        a = self.seeds.double().flatten(1)
+        b = seed.detach().double().flatten(1)
+        return torch.cdist(b, a).argmin(dim=1)
+
+    def predict(self, seed: Tensor) -> Tensor:
+        return self.targets[self.rows(seed)]
+
+
+class RidgeWindow(WindowPredictor):
+    def __init__(self, steps: int, features: int, lambdas: Sequence[float]) -> None:
+        super().__init__(steps, features)
+        self.register_buffer("weight", torch.zeros(0))
+        self.register_buffer("bias", torch.zeros(0))
+        self.register_buffer("lambdas", torch.tensor(list(lambdas), dtype=torch.float64))
+        self.register_buffer("val_err_cm", torch.full((len(lambdas),), math.nan))
+        self.register_buffer("chosen", torch.tensor(math.nan))
+
+    def fit(
+        self,
+        seeds: np.ndarray,
+        targets: np.ndarray,
+        val_seeds: np.ndarray,
+        val_targets: np.ndarray,
+        score: Score,
+        index: np.ndarray,
+    ) -> None:
+        lambdas = [float(v) for v in self.lambdas]
+        n = len(seeds)
+        solutions = ridge_path(seeds.reshape(n, -1), targets.reshape(n, -1), lambdas)
+        if len(val_seeds):
+            flat = val_seeds.reshape(len(val_seeds), -1)
+            errors = [
+                score((flat @ s.weight + s.bias).reshape(val_targets.shape), val_targets)
+                for s in solutions
+            ]
+        elif len(solutions) == 1:
+            errors = [math.nan]
+        else:
+            raise HdrilError(
+                "ridge: choosing the regularisation needs validation demos "
+                "(data.val_fraction > 0), or a single value in lambdas"
+            )
+        best = int(np.nanargmin(errors)) if len(errors) > 1 else 0
+        self._store(weight=solutions[best].weight, bias=solutions[best].bias)
+        self.val_err_cm = torch.tensor(errors, dtype=torch.float64)
+        self.chosen = torch.tensor(solutions[best].lam, dtype=torch.float64)
+
+    def predict(self, seed: Tensor) -> Tensor:
+        flat = seed.detach().float().flatten(1)
+        return (flat @ self.weight + self.bias).reshape(seed.shape[0], self.steps, self.features)
+
+    def report(self) -> dict[str, Any]:
+        return {
+            "lambdas": [float(v) for v in self.lambdas],
+            "val_err_cm": [float(v) for v in self.val_err_cm],
+            "chosen_lambda": float(self.chosen),
+        }
+
+
+# -- the LightningModules ------------------------------------------------------------------------
+class TrajectoryBaseline(CheckpointClassMixin, L.LightningModule):
+    """Base of the closed-form baselines. Not a variant itself: configs pick a subclass.
+
+    Args:
+        data: layout and normalisation of the data (a ``DataSpec`` as a dict); ``hdril fit``
+            links it from the DataModule, as for every dynamics model.
+    """
+
+    variant: ClassVar[str] = "baseline"
+    per_primitive: ClassVar[bool] = False
+
+    def __init__(self, data: dict[str, Any] | None = None) -> None:
+        super().__init__()
+        name = type(self).__name__
+        if data is None:
+            raise HdrilError(
+                f"{name}: 'data' (the dataset layout) is missing; hdril fit links it from the "
+                "DataModule, by hand pass DemoDataModule(...).spec_dict"
+            )
+        self.spec = DataSpec.from_dict(data)
+        want = "primitive" if self.per_primitive else "demo"
+        if self.spec.windows != want:
+            raise HdrilError(
+                f"{name} fits {'per-primitive windows' if self.per_primitive else 'whole demos'}"
+                f": set data.windows: {want} (got {self.spec.windows!r})"
+            )
+        self.save_hyperparameters()
+        self.automatic_optimization = False  # nothing to optimise: the fit is closed-form
+        self.step_marker = nn.Parameter(torch.zeros(0), requires_grad=False)
+        f = self.spec.num_features
+        mean = torch.zeros(f) if self.spec.norm_mean is None else torch.tensor(self.spec.norm_mean)
+        std = torch.ones(f) if self.spec.norm_std is None else torch.tensor(self.spec.norm_std)
+        self.register_buffer("norm_mean", mean.float())
+        self.register_buffer("norm_std", std.float())
+        self.position_indices = self.spec.position_indices()
+        self.nets = nn.ModuleList([self.build_window(m, f) for m in self.window_steps()])
+        self.metrics = nn.ModuleDict(
+            {
+                f"{stage}_{kind}": GroupedError(n)
+                for stage in ("val", "test")
+                for kind, n in (
+                    ("primitive", self.spec.num_primitives),
+                    ("phase", len(self.spec.phase_names)),
+                )
+            }
+        )
+
+    def build_window(self, steps: int, features: int) -> WindowPredictor:
+        raise NotImplementedError
+
+    def window_steps(self) -> list[int]:
+        """Ticks each net predicts: the rest of the demo, or each primitive's own ticks."""
+        k = self.spec.observed
+        if not self.per_primitive:
+            return [self.spec.num_ticks - k]
+        return [end - max(start, k) for start, end in self.spec.primitive_bounds()]
+
+    # -- normalisation ---------------------------------------------------------------------
+    def normalize(self, states: Tensor) -> Tensor:
+        return (states - self.norm_mean) / self.norm_std
+
+    def denormalize(self, states: Tensor) -> Tensor:
+        return states * self.norm_std + self.norm_mean
+
+    # -- fitting -----------------------------------------------------------------------------
+    def split_windows(self, states: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(seed, target) arrays of every net's window, from normalised demos (n, T, F)."""
+        k = self.spec.observed
+        if not self.per_primitive:
+            return [(states[:, :k], states[:, k:])]
+        return [(states[:, a : a + k], states[:, a + k : b]) for a, b in self.spec.window_bounds()]
+
+    def error_cm(self, pred: np.ndarray, target: np.ndarray) -> float:
+        """Mean gripper-position error (cm) between normalised predictions and targets."""
+        p, t = (self.denormalize(torch.as_tensor(a, dtype=torch.float32)) for a in (pred, target))
+        return float(tick_error_cm(p, t, self.position_indices).mean())
+
+    def fit_arrays(
+        self, train: np.ndarray, val: np.ndarray, train_index: np.ndarray | None = None
+    ) -> None:
+        """Fit every window from raw training and validation demos (n, T, F), in metres."""
+        t, f = self.spec.num_ticks, self.spec.num_features
+        for name, states in (("training", train), ("validation", val)):
+            if states.ndim != 3 or states.shape[1:] != (t, f):
+                raise HdrilError(f"{name} demos must be (n, {t}, {f}), got {states.shape}")
+            if not np.all(np.isfinite(states)):
+                raise HdrilError(f"the {name} demos hold NaN or infinite values")
+        if len(train) == 0:
+            raise HdrilError("no training demos to fit the baseline on")
+        index = np.arange(len(train)) if train_index is None else np.asarray(train_index)
+
+        def normalised(states: np.ndarray) -> np.ndarray:
+            return self.normalize(torch.as_tensor(states, dtype=torch.float32)).double().numpy()
+
+        windows = self.split_windows(normalised(train))
+        val_windows = self.split_windows(normalised(val))
+        for net, (seeds, targets), (vs, vt) in zip(self.nets, windows, val_windows):
+            net.fit(seeds, targets, vs, vt, self.error_cm, index)
+
+    def fit_report(self) -> dict[str, Any]:
+        """What the fit chose (ridge: the grid, validation errors and lambda per window)."""
+        names = ["all"] if not self.per_primitive else list(self.spec.primitive_names)
+        reports = {n: net.report() for n, net in zip(names, self.nets)}
+        return {n: r for n, r in reports.items() if r}
+
+    def on_fit_start(self) -> None:
+        datamodule = getattr(self.trainer, "datamodule", None)
+        if datamodule is None:
+            raise HdrilError(f"{type(self).__name__}: fitting needs a DataModule")
+        train, index = _collect(datamodule.train_dataloader())
+        val, _ = _collect(datamodule.val_dataloader())
+        if val is None:
+            val = np.zeros((0, self.spec.num_ticks, self.spec.num_features))
+        if train is None:
+            raise HdrilError(f"{type(self).__name__}: the training loader gave no demos")
+        order = np.argsort(index)  # the same fit whatever order the loader shuffled them in
+        self.fit_arrays(train[order], val, index[order])
+
+    def training_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        # One optimiser step that changes nothing: Lightning then counts the fit as a step, so
+        # the checkpoint callback writes best.ckpt (by the validation error) as for any variant.
+        if batch_idx == 0:
+            self.optimizers().step()
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        return torch.optim.SGD([self.step_marker], lr=0.0)
+
+    # -- prediction ------------------------------------------------------------------------
+    @torch.no_grad()
+    def rollout(self, observed: Tensor) -> Tensor:
+        """Prediction of the rest of the demo from raw ``observed`` (B, k, F), raw states out.
+
+        Multi versions chain their windows: each is seeded by the last ``observed`` states
+        before its primitive, predicted ones where those exist.
+        """
+        k = self.spec.observed
+        if observed.shape[1] != k:
+            raise HdrilError(f"rollout needs {k} observed states, got {observed.shape[1]}")
+        trajectory = self.normalize(observed)
+        for net, (start, _) in zip(self.nets, self.spec.primitive_bounds()):
+            seed = trajectory[:, :k] if start == 0 else trajectory[:, start - k : start]
+            pred = net(seed).pred
+            trajectory = torch.cat([trajectory, pred], dim=1)
+        return self.denormalize(trajectory[:, k:])
+
+    def _evaluate(self, batch: dict[str, Any], stage: str) -> None:
+        states = batch["states"]
+        k = self.spec.observed
+        size = states.shape[0]
+        pred = self.rollout(states[:, :k])
+        target = states[:, k:]
+        free_mse = F.mse_loss(self.normalize(pred), self.normalize(target))
+        self.log(f"{stage}/free_mse", free_mse, batch_size=size, sync_dist=True)
+        errors = tick_error_cm(pred, target, self.position_indices)
+        self.metrics[f"{stage}_primitive"].update(errors, batch["primitive"][:, k:])
+        self.metrics[f"{stage}_phase"].update(errors, batch["phase"][:, k:])
+
+    def _log_errors(self, stage: str) -> None:
+        for kind, names in (
+            ("primitive", self.spec.primitive_names),
+            ("phase", self.spec.phase_names),
+        ):
+            metric = self.metrics[f"{stage}_{kind}"]
+            mean, std = metric.compute()
+            prefix = f"{stage}/err_cm" if kind == "primitive" else f"{stage}/err_cm_phase"
+            values = {f"{prefix}/{n}": mean[i].float() for i, n in enumerate(names)}
+            values |= {f"{prefix}_std/{n}": std[i].float() for i, n in enumerate(names)}
+            if kind == "primitive":
+                values[f"{stage}/err_cm/all"] = mean[-1].float()
+                values[f"{stage}/err_cm_std/all"] = std[-1].float()
+            self.log_dict(values)
+            metric.reset()
+
+    def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        self._evaluate(batch, "val")
+
+    def on_validation_epoch_end(self) -> None:
+        self._log_errors("val")
+
+    def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        self._evaluate(batch, "test")
+
+    def on_test_epoch_end(self) -> None:
+        self._log_errors("test")
+
+    def predict_step(self, batch: dict[str, Any], batch_idx: int) -> dict[str, Tensor]:
+        states = batch["states"]
+        k = self.spec.observed
+        pred = self.rollout(states[:, :k])
+        return {"index": batch["index"], "states": torch.cat([states[:, :k], pred], dim=1)}
+
+
+def _collect(loader: Any) -> tuple[np.ndarray | None, np.ndarray]:
+    """Every demo's raw states (n, T, F) and index from a DataLoader (None when it is empty)."""
+    states, index = [], []
+    for batch in loader or []:
+        states.append(batch["states"].double().numpy())
+        index.append(batch["index"].numpy())
+    if not states:
+        return None, np.zeros(0, dtype=np.int64)
+    return np.concatenate(states), np.concatenate(index)
+
+
+class AverageTrajectory(TrajectoryBaseline):
+    """The training demos' mean trajectory, whatever the start."""
+
+    variant: ClassVar[str] = "average"
+
+    def build_window(self, steps: int, features: int) -> WindowPredictor:
+        return AverageWindow(steps, features)
+
+
+class NearestDemo(TrajectoryBaseline):
+    """The training demo with the closest observed start (normalised units), replayed."""
+
+    variant: ClassVar[str] = "nearest"
+
+    def build_window(self, steps: int, features: int) -> WindowPredictor:
+        return NearestWindow(steps, features)
+
+
+class RidgeTrajectory(TrajectoryBaseline):
+    """Ridge regression from the observed state(s) to the whole trajectory.
+
+    Args:
+        data: see :class:`TrajectoryBaseline`.
+        lambdas: the regularisation grid; the value with the lowest validation error (gripper
+            positions, cm) is kept, per window.
+    """
+
+    variant: ClassVar[str] = "ridge"
+
+    def __init__(
+        self, data: dict[str, Any] | None = None, lambdas: list[float] | None = None
+    ) -> None:
+        self.lambdas = list(DEFAULT_RIDGE_GRID if lambdas is None else lambdas)
+        if not self.lambdas:
+            raise HdrilError(f"{type(self).__name__}: lambdas must hold at least one value")
+        if any(not math.isfinite(v) or v < 0 for v in self.lambdas):
+            raise HdrilError(
+                f"{type(self).__name__}: lambdas must be finite and >= 0, got {self.lambdas}"
+            )
+        super().__init__(data)
+
+    def build_window(self, steps: int, features: int) -> WindowPredictor:
+        return RidgeWindow(steps, features, self.lambdas)
+
+
+class AverageTrajectoryMulti(AverageTrajectory):
+    """Each primitive's mean window: re-planned, it replays the mean of the primitive."""
+
+    variant: ClassVar[str] = "average_multi"
+    per_primitive: ClassVar[bool] = True
+
+
+class NearestDemoMulti(NearestDemo):
+    """Per primitive, the training window whose seed is closest to the current state."""
+
+    variant: ClassVar[str] = "nearest_multi"
+    per_primitive: ClassVar[bool] = True
+
+
+class RidgeTrajectoryMulti(RidgeTrajectory):
+    """One ridge regression per primitive window, each with its own chosen lambda."""
+
+    variant: ClassVar[str] = "ridge_multi"
+    per_primitive: ClassVar[bool] = True
