@@ -284,6 +284,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         gifs=args.gifs,
         extra_fit_args=tuple(args.fit_arg),
         budgets=budgets,
+        seeds=tuple(args.seeds) if args.seeds is not None else None,
+        baselines=() if args.no_baselines else (tuple(args.baselines) if args.baselines else None),
     )
     Reproduction(request).run()
     return 0
@@ -427,7 +429,18 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--scale", required=True, choices=("small", "paper"))
     rp.add_argument("--out", help="output folder (default runs/reproduce/<task>-<scale>)")
     rp.add_argument("--data-dir", help="where the train/test files live (default <out>/data)")
-    rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--seed", type=int, default=0, help="data seed (alone: also training seed)")
+    rp.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        help="training seeds: each learned model once per seed on the same data; mean ± s.d.",
+    )
+    bl = rp.add_mutually_exclusive_group()
+    bl.add_argument(
+        "--baselines", nargs="+", help="closed-form baselines (default: average nearest ridge)"
+    )
+    bl.add_argument("--no-baselines", action="store_true", help="no baseline rows")
     rp.add_argument("--workers", type=int, default=2, help="simulator processes")
     rp.add_argument("--jobs", type=int, default=2, help="trainings run at once")
     rp.add_argument("--variants", nargs="+", help="Table 2 variants (default: all configured)")

@@ -5,11 +5,19 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hdril.cli import main as hdril
 from hdril.errors import HdrilError
-from hdril.eval.reproduce import TABLE2, ReproduceRequest, Reproduction, available_variants
+from hdril.eval.reproduce import (
+    BASELINE_ROWS,
+    TABLE2,
+    ReproduceRequest,
+    Reproduction,
+    available_baselines,
+    available_variants,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 CONF = ROOT / "conf"
@@ -63,11 +71,110 @@ def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatc
         jobs=1, variants=("resint_multi", "gru_gru"), samples=4, gifs=0,
         extra_fit_args=("--trainer.max_epochs=2",),
         budgets={"gru_gru": "00:00:30:00", "planner": "00:00:05:00"},
+        seeds=(0, 1, 2), baselines=("ridge", "nearest_multi"),
     )  # fmt: skip
     seen: list[ReproduceRequest] = []
     monkeypatch.setattr(reproduce.Reproduction, "run", lambda self: seen.append(self.request))
     assert hdril(shlex.split(request.command_line())[1:]) == 0
     assert seen == [request]
+
+
+def test_baselines_are_fitted_once_without_overlay_or_budget(tmp_path: Path) -> None:
+    assert available_baselines(CONF, "table_lift", None) == list(BASELINE_ROWS)
+    with pytest.raises(HdrilError, match="'lasso' is not a baseline"):
+        available_baselines(CONF, "table_lift", ("lasso",))
+    request = ReproduceRequest(
+        "table_lift", "paper", tmp_path, conf_dir=CONF, seeds=(0, 1),
+        extra_fit_args=("--model.init_args.hidden_size=8", "--data.max_demos=20"),
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    ridge = run.fit_args("ridge", seed=1)
+    assert ridge[:2] == ["-c", str(CONF / "table_lift/ridge.yaml")] and ridge.count("-c") == 1
+    assert "--trainer.max_time" not in ridge and "--data.max_demos=20" in ridge
+    assert not any(a.startswith("--model") for a in ridge)
+    assert ridge[ridge.index("--run_name") + 1] == "seed0"  # the data seed, whatever asked
+    fits = run.fits()
+    assert fits[:3] == [("average", 0), ("nearest", 0), ("ridge", 0)]
+    assert fits.count(("resint_multi", 1)) == 1 and len(fits) == 3 + 2 * (len(TABLE2) + 1)
+    assert (
+        Reproduction(
+            ReproduceRequest("table_lift", "small", tmp_path, conf_dir=CONF, baselines=()),
+            say=lambda _: None,
+        ).baselines
+        == []
+    )
+
+
+def test_training_seeds_vary_and_the_data_seed_stays(tmp_path: Path) -> None:
+    request = ReproduceRequest(
+        "table_lift", "small", tmp_path, conf_dir=CONF, seed=5, seeds=(0, 2),
+        variants=("resint_multi", "gru_gru"),
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    gru = run.fit_args("gru_gru", seed=2)
+    assert gru[gru.index("--seed_everything") + 1] == "2"
+    assert gru[gru.index("--run_name") + 1] == "seed2"
+    assert run.run_dir("planner", 2) == tmp_path / "runs/table_lift/planner/seed2"
+    units = run.evaluation_units()
+    names = [u[0] for u in units]
+    assert names == [
+        "expert",
+        "hdr_il-seed0", "resint_multi-seed0", "gru_gru-seed0",
+        "hdr_il-seed2", "resint_multi-seed2", "gru_gru-seed2",
+        "average", "nearest", "ridge",
+    ]  # fmt: skip
+    by_name = {u[0]: u for u in units}
+    hdr_il = by_name["hdr_il-seed2"][1]
+    assert str(tmp_path / "runs/table_lift/resint_multi/seed2/checkpoints/best.ckpt") in hdr_il
+    assert str(tmp_path / "runs/table_lift/planner/seed2/checkpoints/best.ckpt") in hdr_il
+    assert hdr_il[hdr_il.index("--seed") + 1] == "2"  # latent samples: the training seed
+    assert by_name["hdr_il-seed2"][2:] == ("hdr_il", 2)
+    ridge = by_name["ridge"][1]
+    assert "runs/table_lift/ridge/seed5/" in ridge[ridge.index("--ckpt") + 1]
+    assert by_name["ridge"][2:] == ("ridge", None)
+    # data generated once, with the data seed
+    assert run.train_path == tmp_path / "data/table_lift/train.h5"
+    for bad in ((), (1, 1), (-1,)):
+        with pytest.raises(HdrilError, match="--seeds"):
+            Reproduction(ReproduceRequest("table_lift", "small", tmp_path, seeds=bad))
+
+
+def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeypatch) -> None:
+    """With every evaluation already on disk, run() only aggregates: rows, seeds, per-seed."""
+    request = ReproduceRequest(
+        "table_lift", "small", tmp_path, conf_dir=CONF, seeds=(0, 1),
+        variants=("resint_multi",), baselines=("ridge",),
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    monkeypatch.setattr(run, "generate", lambda: None)
+    monkeypatch.setattr(run, "train", lambda: None)
+    for k, (name, _, row, _seed) in enumerate(run.evaluation_units()):
+        out = tmp_path / "eval" / name
+        out.mkdir(parents=True)
+        result = {
+            "label": {"expert": "expert", "hdr_il": "HDR-IL", "ridge": "Ridge"}.get(row, row),
+            "task": "table_lift", "variant": row, "num_starts": 4, "test_path": "t.h5",
+            "errors": {"group_by": "primitive", "names": ["grasp"], "mean_cm": [float(k)],
+                       "std_cm": [0.1], "all_mean_cm": float(k), "all_std_cm": 0.1},
+            "success": {"open_loop": {"successes": k % 5, "trials": 4, "rate": (k % 5) / 4,
+                                      "ci95": [0.0, 1.0]}, "replanned": None},
+            "planner_accuracy": None, "command": f"hdril evaluate {name}",
+        }  # fmt: skip
+        (out / "evaluation.json").write_text(json.dumps(result))
+    run.run()
+    summary = json.loads((tmp_path / "comparison.json").read_text())
+    assert summary["data_seed"] == 0 and summary["train_seeds"] == [0, 1]
+    rows = {r["row"]: r for r in summary["over_seeds"]}
+    assert list(rows) == ["expert", "hdr_il", "resint_multi", "ridge"]
+    # units: expert 0, hdr_il-seed0 1, resint_multi-seed0 2, hdr_il-seed1 3, ... ridge 5
+    assert rows["hdr_il"]["seeds"] == [0, 1]
+    assert rows["hdr_il"]["errors_cm"]["grasp"]["per_seed"] == [1.0, 3.0]
+    assert rows["hdr_il"]["errors_cm"]["grasp"]["sd"] == pytest.approx(np.sqrt(2.0))
+    assert rows["ridge"]["num_seeds"] == 1
+    table = (tmp_path / "comparison.md").read_text()
+    assert "## Over training seeds (0, 1)" in table
+    assert "| HDR-IL | 0, 1 | 2.00 ± 1.41 |" in table
+    assert "| HDR-IL (seed 1) |" in table and "| Ridge |" in table
 
 
 @pytest.mark.slow
@@ -85,7 +192,7 @@ def test_small_scale_end_to_end_and_resume(tmp_path: Path, capsys) -> None:
         labels.append(result["label"])
         assert result["num_starts"] == 10
         assert result["rollouts"][0]["gif"]
-    assert labels == ["expert", "HDR-IL", "GRU-GRU", "ResInt Multi"]
+    assert labels == ["expert", "HDR-IL", "GRU-GRU", "ResInt Multi", "Average", "Nearest", "Ridge"]
     table = (out / "comparison.md").read_text()
     for label in labels:
         assert f"| {label} |" in table
@@ -96,4 +203,4 @@ def test_small_scale_end_to_end_and_resume(tmp_path: Path, capsys) -> None:
     # the same command again trains and evaluates nothing
     assert hdril(args) == 0
     said = capsys.readouterr().out
-    assert said.count("already trained") == 3 and "evaluate:" not in said
+    assert said.count("already trained") == 6 and "evaluate:" not in said

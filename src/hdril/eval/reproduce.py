@@ -5,6 +5,17 @@ the planner with the configs in ``conf/<task>/`` (each a real ``hdril fit`` in i
 evaluates all of them on the same held-out starts (HDR-IL = planner + ResInt Multi), adds the
 expert's upper bound, and writes one comparison table with the exact commands, seeds and versions.
 
+Baselines: the closed-form ``average``, ``nearest`` and ``ridge`` rows
+(``hdril.models.baselines``) are fitted from the same training split and evaluated beside the
+learned variants (``--baselines``; none with ``--no-baselines``). They take no scale overlay
+(they have no network sizes), no time budget and no training seed: their fit is deterministic.
+
+Seeds: ``--seed`` is the data seed (the generated files) and, alone, also the training and
+evaluation seed, as before. ``--seeds 0 1 2`` keeps the data seed fixed and trains every learned
+variant and the planner once per training seed (run ``seed<k>``), evaluates each with that seed
+(``eval/<row>-seed<k>``; baselines and the expert once, ``eval/<row>``), and adds the mean ± s.d.
+over seeds of every figure to the comparison (``hdril.eval.seeds``), per-seed values included.
+
 Scales: ``small`` (a few dozen demos, small networks, minutes: demos and tests) and ``paper``
 (the paper's 2,500 / 4,700 training demos and 127 / 281 test starts, Table 1 sizes; hours).
 Everything is resumable: finished data files, trained runs (their ``last.ckpt``) and finished
@@ -40,6 +51,8 @@ TABLE2 = (
 )
 HDR_IL = "hdr_il"
 PLANNER = "planner"
+# Closed-form baselines (hdril.models.baselines), after the learned rows; "_multi" versions too.
+BASELINE_ROWS = ("average", "nearest", "ridge")
 
 
 @dataclass(frozen=True)
@@ -88,6 +101,12 @@ class ReproduceRequest:
     gifs: int = 1
     extra_fit_args: tuple[str, ...] = ()
     budgets: dict[str, str] = field(default_factory=dict)  # overrides of the scale's budgets
+    seeds: tuple[int, ...] | None = None  # training seeds; None: just ``seed``
+    baselines: tuple[str, ...] | None = None  # None: BASELINE_ROWS with a config; (): none
+
+    @property
+    def train_seeds(self) -> tuple[int, ...]:
+        return (self.seed,) if self.seeds is None else self.seeds
 
     def command_line(self) -> str:
         """The ``hdril reproduce`` invocation that makes this request, every option spelled out."""
@@ -103,6 +122,10 @@ class ReproduceRequest:
             args.append(f"--fit-arg={extra}")
         for name, budget in sorted(self.budgets.items()):
             args += ["--budget", f"{name}={budget}"]
+        if self.seeds is not None:
+            args += ["--seeds", *(str(s) for s in self.seeds)]
+        if self.baselines is not None:
+            args += ["--baselines", *self.baselines] if self.baselines else ["--no-baselines"]
         return shlex.join(args)
 
     def check(self) -> None:
@@ -113,6 +136,11 @@ class ReproduceRequest:
         scale = SCALES[self.scale]
         if self.task not in scale.train_demos:
             raise HdrilError(f"--task must be one of {sorted(scale.train_demos)}, got {self.task}")
+        if self.seeds is not None:
+            if not self.seeds:
+                raise HdrilError("--seeds needs at least one training seed")
+            if len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:
+                raise HdrilError(f"--seeds must be distinct and >= 0, got {list(self.seeds)}")
 
 
 def available_variants(conf_dir: Path, task: str, wanted: tuple[str, ...] | None) -> list[str]:
@@ -126,6 +154,21 @@ def available_variants(conf_dir: Path, task: str, wanted: tuple[str, ...] | None
     if not (conf_dir / task / f"{PLANNER}.yaml").is_file():
         raise HdrilError(f"no planner config {conf_dir / task / PLANNER}.yaml")
     return names
+
+
+def available_baselines(conf_dir: Path, task: str, wanted: tuple[str, ...] | None) -> list[str]:
+    """Baselines with a config for ``task`` (default: ``BASELINE_ROWS``), each checked."""
+    if wanted is None:
+        return [b for b in BASELINE_ROWS if (conf_dir / task / f"{b}.yaml").is_file()]
+    for name in wanted:
+        if name.removesuffix("_multi") not in BASELINE_ROWS:
+            raise HdrilError(
+                f"--baselines: {name!r} is not a baseline (one of {', '.join(BASELINE_ROWS)}, "
+                "or those with _multi)"
+            )
+        if not (conf_dir / task / f"{name}.yaml").is_file():
+            raise HdrilError(f"no config {conf_dir / task / name}.yaml for baseline {name!r}")
+    return list(wanted)
 
 
 def _hdril(*args: str) -> list[str]:
@@ -159,6 +202,7 @@ class Reproduction:
         self.train_path = self.data / request.task / "train.h5"
         self.test_path = self.data / request.task / "test.h5"
         self.variants = available_variants(request.conf_dir, request.task, request.variants)
+        self.baselines = available_baselines(request.conf_dir, request.task, request.baselines)
         self.commands: list[str] = []
 
     # -- data --------------------------------------------------------------------------------
@@ -183,36 +227,60 @@ class Reproduction:
             _run(cmd, self.out / "logs" / f"generate_{split}.log", threads=1)
 
     # -- training ------------------------------------------------------------------------------
-    def fit_args(self, name: str) -> list[str]:
+    def is_baseline(self, name: str) -> bool:
+        return name in self.baselines
+
+    def fit_args(self, name: str, seed: int | None = None) -> list[str]:
+        """``hdril fit`` arguments of model ``name`` trained with ``seed`` (default ``--seed``).
+
+        Baselines: their own config only (no scale overlay, no budget, no ``--model`` extra
+        arguments, which name learned models' options), fitted once with the data seed.
+        """
         req = self.request
-        profile = self.scale.planner_profile if name == PLANNER else self.scale.profile
+        seed = req.seed if seed is None or self.is_baseline(name) else seed
         args = ["-c", str(req.conf_dir / req.task / f"{name}.yaml")]
-        args += ["-c", str(req.conf_dir / profile)]
-        budget = req.budgets.get(name) or self.scale.budgets.get(name) or self.scale.default_budget
-        if budget:
-            args += ["--trainer.max_time", budget]
+        extra = list(req.extra_fit_args)
+        if self.is_baseline(name):
+            extra = [a for a in extra if not a.startswith("--model")]
+        else:
+            profile = self.scale.planner_profile if name == PLANNER else self.scale.profile
+            args += ["-c", str(req.conf_dir / profile)]
+            budget = (
+                req.budgets.get(name) or self.scale.budgets.get(name) or self.scale.default_budget
+            )
+            if budget:
+                args += ["--trainer.max_time", budget]
         args += [
             "--data.train_path", str(self.train_path),
             "--data.test_path", str(self.test_path),
             "--run_root", str(self.out / "runs"),
-            "--run_name", f"seed{req.seed}",
-            "--seed_everything", str(req.seed),
-            *req.extra_fit_args,
+            "--run_name", f"seed{seed}",
+            "--seed_everything", str(seed),
+            *extra,
         ]  # fmt: skip
         return args
 
-    def run_dir(self, name: str) -> Path:
-        variant = PLANNER if name == PLANNER else name
-        return self.out / "runs" / self.request.task / variant / f"seed{self.request.seed}"
+    def run_dir(self, name: str, seed: int | None = None) -> Path:
+        seed = self.request.seed if seed is None or self.is_baseline(name) else seed
+        return self.out / "runs" / self.request.task / name / f"seed{seed}"
 
-    def _fit(self, name: str, threads: int) -> None:
-        run = self.run_dir(name)
-        log = self.out / "logs" / f"fit_{name}.log"
+    def fits(self) -> list[tuple[str, int]]:
+        """(model, training seed) of every fit: the baselines once, then per seed HDR-IL's
+        parts first (the longest budgets, and what matters most), then the other variants."""
+        learned = [n for n in ("resint_multi", PLANNER) if n in self.variants or n == PLANNER]
+        learned += [n for n in self.variants if n not in learned]
+        out = [(name, self.request.seed) for name in self.baselines]
+        return out + [(name, seed) for seed in self.request.train_seeds for name in learned]
+
+    def _fit(self, name: str, threads: int, seed: int | None = None) -> None:
+        run = self.run_dir(name, seed)
+        several = self.request.seeds is not None and not self.is_baseline(name)
+        log = self.out / "logs" / (f"fit_{name}-seed{seed}.log" if several else f"fit_{name}.log")
         done = run / "FINISHED"
         if done.is_file():
             self.say(f"fit: {name} already trained ({run})")
             return
-        args = ["fit", *self.fit_args(name)]
+        args = ["fit", *self.fit_args(name, seed)]
         if (run / "checkpoints" / "last.ckpt").is_file():
             args += ["--ckpt_path", "last"]  # resume an interrupted fit
         elif run.is_dir() and any(run.iterdir()):
@@ -226,38 +294,60 @@ class Reproduction:
         self.say(f"fit: {name} done in {time.perf_counter() - started:.0f} s")
 
     def train(self) -> None:
-        # HDR-IL's parts first: they have the longest budgets and matter most
-        names = [n for n in ("resint_multi", PLANNER) if n in self.variants or n == PLANNER]
-        names += [n for n in self.variants if n not in names]
-        for name in names:
-            self.commands.append(shlex.join(["hdril", "fit", *self.fit_args(name)]))
-        jobs = min(self.request.jobs, len(names))
+        fits = self.fits()
+        for name, seed in fits:
+            self.commands.append(shlex.join(["hdril", "fit", *self.fit_args(name, seed)]))
+        jobs = min(self.request.jobs, len(fits))
         threads = max(1, (os.cpu_count() or 1) // jobs)
         with ThreadPoolExecutor(jobs) as pool:
-            for future in [pool.submit(self._fit, name, threads) for name in names]:
+            for future in [pool.submit(self._fit, n, threads, seed) for n, seed in fits]:
                 future.result()
 
     # -- evaluation ----------------------------------------------------------------------------
     def evaluations(self) -> list[tuple[str, list[str]]]:
-        """(directory name, evaluate arguments) of every row of the comparison."""
+        """(directory name, evaluate arguments) of every evaluation of the comparison."""
+        return [(directory, args) for directory, args, _, _ in self.evaluation_units()]
+
+    def evaluation_units(self) -> list[tuple[str, list[str], str, int | None]]:
+        """(directory name, evaluate arguments, row, training seed or None) of every evaluation:
+        the expert, HDR-IL and each variant per training seed, then the baselines once."""
         req = self.request
-        common = [
-            "--test", str(self.test_path),
-            "--workers", str(req.workers),
-            "--samples", str(req.samples),
-            "--seed", str(req.seed),
-            "--gifs", str(req.gifs),
-        ]  # fmt: skip
-        best = {n: str(self.run_dir(n) / "checkpoints" / "best.ckpt") for n in self.variants}
-        planner = str(self.run_dir(PLANNER) / "checkpoints" / "best.ckpt")
-        rows = [("expert", ["--expert", *common])]
-        rows.append((HDR_IL, ["--ckpt", best["resint_multi"], "--planner", planner, *common]))
-        rows += [(name, ["--ckpt", best[name], *common]) for name in self.variants]
-        return rows
+
+        def common(seed: int) -> list[str]:
+            return [
+                "--test", str(self.test_path),
+                "--workers", str(req.workers),
+                "--samples", str(req.samples),
+                "--seed", str(seed),
+                "--gifs", str(req.gifs),
+            ]  # fmt: skip
+
+        def best(name: str, seed: int | None = None) -> str:
+            return str(self.run_dir(name, seed) / "checkpoints" / "best.ckpt")
+
+        units: list[tuple[str, list[str], str, int | None]] = [
+            ("expert", ["--expert", *common(req.seed)], "expert", None)
+        ]
+        for seed in req.train_seeds:
+            suffix = "" if req.seeds is None else f"-seed{seed}"
+            hdr_il = ["--ckpt", best("resint_multi", seed), "--planner", best(PLANNER, seed)]
+            units.append((HDR_IL + suffix, [*hdr_il, *common(seed)], HDR_IL, seed))
+            units += [
+                (name + suffix, ["--ckpt", best(name, seed), *common(seed)], name, seed)
+                for name in self.variants
+            ]
+        units += [
+            (name, ["--ckpt", best(name), *common(req.seed)], name, None) for name in self.baselines
+        ]
+        return units
 
     def evaluate(self) -> list[dict[str, Any]]:
+        return [result for _, _, result in self.evaluate_units()]
+
+    def evaluate_units(self) -> list[tuple[str, int | None, dict[str, Any]]]:
+        """Run (or reuse) every evaluation; (row, training seed, evaluation.json) of each."""
         results = []
-        for name, args in self.evaluations():
+        for name, args, row, seed in self.evaluation_units():
             out = self.out / "eval" / name
             cmd = _hdril("evaluate", "--task", self.request.task, *args, "--out", str(out))
             self.commands.append(shlex.join(["hdril", *cmd[3:]]))
@@ -265,7 +355,7 @@ class Reproduction:
                 self.say(f"evaluate: {name} ...")
                 threads = max(1, (os.cpu_count() or 1) // self.request.workers)
                 _run(cmd, self.out / "logs" / f"evaluate_{name}.log", threads)
-            results.append(json.loads((out / "evaluation.json").read_text()))
+            results.append((row, seed, json.loads((out / "evaluation.json").read_text())))
         return results
 
     # -- all ---------------------------------------------------------------------------------
@@ -274,34 +364,65 @@ class Reproduction:
         self.out.mkdir(parents=True, exist_ok=True)
         self.generate()
         self.train()
-        results = self.evaluate()
+        units = self.evaluate_units()
         from hdril.eval.evaluate import (
             comparison_table,
             package_versions,
         )  # after training: torch-heavy
+        from hdril.eval.seeds import SeedResult, aggregate, seed_table
 
-        table = comparison_table(results)
         req = self.request
+        several = req.seeds is not None
+        results = [
+            dict(r, label=f"{r['label']} (seed {seed})") if several and seed is not None else r
+            for _, seed, r in units
+        ]
+        table = comparison_table(results)
+        dirs = [str(self.out / "eval" / name) for name, _ in self.evaluations()]
+        over_seeds = aggregate(
+            [SeedResult(row, seed, r, d) for (row, seed, r), d in zip(units, dirs)]
+        )
         summary = {
             "task": req.task,
             "scale": req.scale,
             "seed": req.seed,
             "train_path": str(self.train_path),
             "test_path": str(self.test_path),
-            "evaluations": [str(self.out / "eval" / name) for name, _ in self.evaluations()],
+            "evaluations": dirs,
+            "data_seed": req.seed,
+            "train_seeds": list(req.train_seeds),
+            "over_seeds": over_seeds,
             "command": req.command_line(),
             "commands": self.commands,
             "versions": package_versions(),
             "wall_s": round(time.perf_counter() - started, 1),
         }
         (self.out / "comparison.json").write_text(json.dumps(summary, indent=2) + "\n")
+        seeds = ", ".join(str(s) for s in req.train_seeds)
+        title = (
+            f"seed {req.seed}" if not several else f"data seed {req.seed}, training seeds {seeds}"
+        )
         lines = [
-            f"# {req.task}: variants compared ({req.scale} scale, seed {req.seed})",
+            f"# {req.task}: variants compared ({req.scale} scale, {title})",
             "",
             f"{results[0]['num_starts']} held-out starts from `{self.test_path}`; error per "
             f"{results[0]['errors']['group_by']} in cm (mean ± one s.d. over predicted ticks); "
             "success = the task's own check after IK execution, 95 % Wilson interval.",
             "",
+        ]
+        if several:
+            lines += [
+                f"## Over training seeds ({seeds})",
+                "",
+                "Each figure: mean ± sample s.d. over the training seeds of that seed's value "
+                "(closed-form baselines and the expert do not depend on the seed: one value). "
+                "Per-seed values are in `comparison.json` (`over_seeds`).",
+                "",
+                seed_table(over_seeds),
+                "## Every evaluation",
+                "",
+            ]
+        lines += [
             table,
             "## Commands",
             "",
