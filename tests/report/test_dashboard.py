@@ -120,3 +120,31 @@ def test_cli_attention_errors(
     assert main([*args, "--attention-step", "99"]) == 2
     assert "step 99 is outside" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_runs_of_several_training_seeds_get_a_table_over_seeds(tmp_path: Path) -> None:
+    from tests.report.fabricate import TABLE_LIFT_PRIMITIVES, write_train_run
+
+    study = tmp_path / "study"
+    for seed, successes in ((0, 1), (1, 3)):
+        train = write_train_run(tmp_path / f"train{seed}", TABLE_LIFT_PRIMITIVES, seed=seed)
+        fabricate_eval_dir(
+            study, f"hdr_il-seed{seed}", label="HDR-IL", variant="resint_multi", seed=seed,
+            successes=successes, gifs=0, train_run=str(train),
+        )  # fmt: skip
+    fabricate_eval_dir(study, "ridge", label="Ridge", variant="ridge", seed=5, gifs=0)
+    runs = load_runs([study])
+    report = write_report(runs, tmp_path / "out", ReportOptions(attention=False))
+    page = report.path.read_text()
+    assert 'id="seeds-table-lift"' in page
+    summary = json.loads((tmp_path / "out/summary.json").read_text())
+    hdr, ridge = summary["over_seeds"]
+    assert hdr["label"] == "HDR-IL" and hdr["seeds"] == [0, 1]
+    assert hdr["success"]["open_loop"]["per_seed"] == pytest.approx([1 / 3, 1.0])
+    grasp = [r.raw["errors"]["mean_cm"][0] for r in runs[:2]]
+    assert hdr["errors_cm"]["grasp"]["mean"] == pytest.approx(sum(grasp) / 2)
+    assert f"<td>{(100 * (1 / 3 + 1) / 2):.1f} ± {100 * (2 / 3) / 2**0.5:.1f}</td>" in page
+    assert ridge["seeds"] == [None] and ridge["all_cm"]["sd"] is None
+    # a single seed per row: no such table
+    single = write_report(runs[2:], tmp_path / "one", ReportOptions(attention=False))
+    assert 'id="seeds-' not in single.path.read_text()

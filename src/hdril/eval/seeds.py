@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -115,7 +115,8 @@ def aggregate(results: Sequence[SeedResult]) -> list[dict[str, Any]]:
     return out
 
 
-def _cell(stat: dict[str, Any] | None, scale: float = 1.0, digits: int = 2) -> str:
+def format_stat(stat: dict[str, Any] | None, scale: float = 1.0, digits: int = 2) -> str:
+    """``mean ± sd`` (``mean`` alone for one seed, an em dash when not measured)."""
     if stat is None:
         return "—"
     mean = f"{scale * stat['mean']:.{digits}f}"
@@ -133,12 +134,45 @@ def seed_table(rows: Sequence[dict[str, Any]]) -> str:
         if row["names"] != names:
             raise HdrilError(f"{row['label']}: its {row['group_by']}s differ from the first row's")
         seeds = ", ".join("—" if s is None else str(s) for s in row["seeds"])
-        cells = [_cell(row["errors_cm"][n]) for n in names]
-        cells.append(_cell(row["all_cm"]))
+        cells = [format_stat(row["errors_cm"][n]) for n in names]
+        cells.append(format_stat(row["all_cm"]))
         cells += [
-            _cell(row["success"]["open_loop"], 100.0, 1),
-            _cell(row["success"]["replanned"], 100.0, 1),
-            _cell(row["planner_accuracy"], 100.0, 1),
+            format_stat(row["success"]["open_loop"], 100.0, 1),
+            format_stat(row["success"]["replanned"], 100.0, 1),
+            format_stat(row["planner_accuracy"], 100.0, 1),
         ]
         lines.append("| " + " | ".join([row["label"], seeds, *cells]) + " |")
     return "\n".join(lines) + "\n"
+
+
+class _Run(Protocol):
+    task: str
+    study: str
+    label: str
+    train_seed: int | None
+    path: Any
+    raw: dict[str, Any]
+
+
+def aggregate_runs(runs: Sequence[_Run]) -> tuple[list[dict[str, Any]], list[str]]:
+    """Rows over seeds of loaded evaluation runs (``hdril.report.runs.EvalRun``), for reports.
+
+    Runs group by task, study and label, the seed being the training run's; nothing is returned
+    unless some group holds two seeds or more. Groups that cannot be combined are left out,
+    each with a note saying why.
+    """
+    groups: dict[tuple[str, str, str], list[SeedResult]] = {}
+    for run in runs:
+        item = SeedResult(run.label, run.train_seed, run.raw, str(run.path))
+        groups.setdefault((run.task, run.study, run.label), []).append(item)
+    if all(len(members) < 2 for members in groups.values()):
+        return [], []
+    rows, notes = [], []
+    for (task, study, _), members in groups.items():
+        try:
+            (row,) = aggregate(members)
+        except HdrilError as exc:
+            notes.append(f"not combined over seeds: {exc}")
+            continue
+        rows.append(dict(row, task=task, study=study))
+    return rows, notes

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from hdril.errors import HdrilError
+from hdril.eval.seeds import aggregate_runs, format_stat
 from hdril.report import figures as F
 from hdril.report.attention import PAPER_THRESHOLD, AttentionMap, attention_figure
 from hdril.report.runs import EvalRun, display_names, group_by_task
@@ -188,6 +189,36 @@ def _paper_html(task: str) -> str:
     )
 
 
+def _seeds_html(rows: Sequence[dict[str, Any]]) -> str:
+    """Mean ± s.d. over training seeds, one table per task and grouping (rows in run order)."""
+    tables = []
+    for key in dict.fromkeys((r["task"], tuple(r["names"]), r["group_by"]) for r in rows):
+        task, names, group_by = key
+        members = [r for r in rows if (r["task"], tuple(r["names"]), r["group_by"]) == key]
+        head = "".join(f"<th>{_e(c)}</th>" for c in (*names, "all"))
+        body = []
+        for r in members:
+            seeds = ", ".join("—" if s is None else str(s) for s in r["seeds"])
+            cells = [format_stat(r["errors_cm"][n]) for n in names] + [format_stat(r["all_cm"])]
+            cells += [
+                format_stat(r["success"]["open_loop"], 100.0, 1),
+                format_stat(r["success"]["replanned"], 100.0, 1),
+            ]
+            body.append(
+                f"<tr><th>{_e(r['label'])}</th><td>{_e(seeds)}</td>"
+                + "".join(f"<td>{_e(c)}</td>" for c in cells)
+                + "</tr>"
+            )
+        tables.append(
+            f'<table class="seeds" id="seeds-{slug(task)}"><caption>{_e(task)}: each figure '
+            f"mean ± s.d. over training seeds of that seed's value (error in cm by "
+            f"{_e(group_by)}, success in %); one value where a row was evaluated once</caption>"
+            f"<thead><tr><th>variant</th><th>seeds</th>{head}<th>open loop %</th>"
+            f"<th>re-planned %</th></tr></thead><tbody>{''.join(body)}</tbody></table>"
+        )
+    return "".join(tables)
+
+
 def _success_html(runs: Sequence[EvalRun]) -> str:
     rows = success_rows(runs)
     if not any(r.open_loop or r.replanned or r.planner_accuracy is not None for r in rows):
@@ -320,6 +351,11 @@ def render_html(
         data = figs.add(f"errors_{table.task}", F.error_figure(table))
         parts.append(_img(data, f"{table.task} error bars"))
 
+    over_seeds, why = aggregate_runs(runs)
+    notes.extend(why)
+    if over_seeds:
+        parts.append('<h2 id="seeds">Over training seeds</h2>' + _seeds_html(over_seeds))
+
     parts.append('<h2 id="success">Task success</h2>')
     parts.append(_success_html(runs))
     data = figs.add("success", F.success_figure(success_rows(runs)))
@@ -448,6 +484,7 @@ def write_report(
     path.write_text(page, encoding="utf-8")
     tables = comparison_tables(runs)
     summary = _summary(runs, tables, attention)
+    summary["over_seeds"] = aggregate_runs(runs)[0]
     summary["notes"] = notes
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=list) + "\n")
     for note in notes:
