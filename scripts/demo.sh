@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole pipeline that exists so far, at a small scale: simulate seeded demonstrations of
 # both tasks into train/test datasets, summarise and validate them, draw one demo of each, then
-# train the planner, HDR-IL's ResInt Multi and GRU-GRU briefly, execute their projections in the
+# train the planner, HDR-IL's ResInt Multi and GRU-GRU briefly, fit the closed-form baselines
+# (average trajectory, nearest demo, ridge regression: seconds), execute every projection in the
 # simulator from the held-out starts, print the comparison table (errors in cm, success) and
 # write the HTML dashboard.
 set -euo pipefail
@@ -33,8 +34,9 @@ echo "== 3. see one demonstration"
 "$HDRIL" render --dataset "$PEG/train.h5" --demo 0 --out "$DEMO_DIR/peg_in_hole_demo0.gif"
 "$HDRIL" plot --dataset "$PEG/train.h5" --demo 0 --out "$DEMO_DIR/peg_in_hole_demo0.png"
 
-echo "== 4. train the planner, ResInt Multi (HDR-IL) and GRU-GRU; evaluate in closed loop"
+echo "== 4. train the planner, ResInt Multi (HDR-IL) and GRU-GRU, fit the baselines; evaluate"
 "$HDRIL" reproduce --task table_lift --scale small --variants gru_gru resint_multi \
+    --baselines average nearest ridge \
     --data-dir "$DEMO_DIR/data" --out "$DEMO_DIR/reproduce" --workers "$WORKERS"
 "$HDRIL" test -c conf/table_lift/resint_multi.yaml -c conf/scale/small.yaml \
     --data.train_path "$DATA/train.h5" --data.test_path "$DATA/test.h5" \

@@ -423,7 +423,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=cmd_evaluate)
 
     rp = sub.add_parser(
-        "reproduce", help="generate, train every Table 2 variant and HDR-IL, evaluate, compare"
+        "reproduce",
+        help="generate, train every Table 2 variant and HDR-IL, fit baselines, evaluate, compare",
     )
     rp.add_argument("--task", required=True, choices=sorted(TASKS))
     rp.add_argument("--scale", required=True, choices=("small", "paper"))
