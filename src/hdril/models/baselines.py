@@ -122,8 +122,6 @@ class WindowPredictor(nn.Module):
     resizes them to the stored shapes first.
     """
 
-    buffers_fitted: ClassVar[tuple[str, ...]] = ()
-
     def __init__(self, steps: int, features: int) -> None:
         super().__init__()
         self.steps = steps
@@ -140,9 +138,13 @@ class WindowPredictor(nn.Module):
         score: Score,
         index: np.ndarray,
     ) -> None:
+        """Fit from normalised training seeds (n, k, F) and targets (n, steps, F); the
+        validation pair may be empty; ``score`` turns predictions into the paper's error (cm);
+        ``index`` names each training demo."""
         raise NotImplementedError
 
     def predict(self, seed: Tensor) -> Tensor:
+        """(B, steps, F) normalised states from normalised seeds (B, k, F)."""
         raise NotImplementedError
 
     def forward(
@@ -154,6 +156,8 @@ class WindowPredictor(nn.Module):
         sample: bool = False,
         generator: torch.Generator | None = None,
     ) -> BaselineOutput:
+        """The dynamics nets' call (as the projection makes it); the target, teacher forcing,
+        sampling and generator do not apply to a deterministic closed-form fit."""
         if not bool(self.fitted):
             raise HdrilError(f"{type(self).__name__}: not fitted yet (run hdril fit first)")
         if steps is not None and steps != self.steps:
