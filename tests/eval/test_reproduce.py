@@ -73,10 +73,13 @@ def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatc
         budgets={"gru_gru": "00:00:30:00", "planner": "00:00:05:00"},
         seeds=(0, 1, 2), baselines=("ridge", "nearest_multi"),
     )  # fmt: skip
+    bare = ReproduceRequest("table_lift", "small", tmp_path / "o", baselines=())
     seen: list[ReproduceRequest] = []
     monkeypatch.setattr(reproduce.Reproduction, "run", lambda self: seen.append(self.request))
-    assert hdril(shlex.split(request.command_line())[1:]) == 0
-    assert seen == [request]
+    for made in (request, bare):
+        assert hdril(shlex.split(made.command_line())[1:]) == 0
+    assert seen == [request, bare]
+    assert "--no-baselines" in bare.command_line() and "--seeds" not in bare.command_line()
 
 
 def test_baselines_are_fitted_once_without_overlay_or_budget(tmp_path: Path) -> None:
