@@ -214,3 +214,13 @@ def test_bad_input_is_named(synthetic_short: Path) -> None:
         B.AverageTrajectory(data=spec).fit_arrays(broken, demos[:1])
     with pytest.raises(HdrilError, match=r"must be \(n, 12, 21\)"):
         B.AverageTrajectory(data=spec).fit_arrays(demos[:, :5], demos[:1])
+
+
+def test_peg_in_hole_layout_fits_per_primitive(synthetic_peg: Path) -> None:
+    spec = _spec(synthetic_peg, "primitive")
+    train, val = _random_demos(40, spec, 0), _random_demos(4, spec, 1)
+    model = B.RidgeTrajectoryMulti(data=spec).eval()
+    model.fit_arrays(train, val)
+    assert len(model.nets) == 13 and len(model.fit_report()) == 13
+    pred = model.rollout(torch.as_tensor(val[:, :1], dtype=torch.float32))
+    assert pred.shape == (4, 129, 28) and torch.isfinite(pred).all()
