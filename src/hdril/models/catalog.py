@@ -35,6 +35,7 @@ class Entry:
 
 
 _V = "hdril.models.variants"
+_B = "hdril.models.baselines"
 
 # In the paper's order (appendix Table 2; Table 3 holds GRU-GRU, ResInt and HDR-IL of these).
 CATALOG: tuple[Entry, ...] = (
@@ -49,6 +50,13 @@ CATALOG: tuple[Entry, ...] = (
     Entry("hdr_il", "HDR-IL", "combined", paper=True, made_of=("resint_multi", "planner")),
     Entry("ode", "ODE", "single", f"{_V}.ODE"),
     Entry("planner", "planner", "planner", "hdril.models.planner.Planner"),
+    # The closed-form baselines every comparison carries (hdril.models.baselines).
+    Entry("average", "Average", "baseline", f"{_B}.AverageTrajectory"),
+    Entry("nearest", "Nearest", "baseline", f"{_B}.NearestDemo"),
+    Entry("ridge", "Ridge", "baseline", f"{_B}.RidgeTrajectory"),
+    Entry("average_multi", "Average Multi", "baseline", f"{_B}.AverageTrajectoryMulti"),
+    Entry("nearest_multi", "Nearest Multi", "baseline", f"{_B}.NearestDemoMulti"),
+    Entry("ridge_multi", "Ridge Multi", "baseline", f"{_B}.RidgeTrajectoryMulti"),
     Entry("expert", "expert", "reference"),
 )
 
@@ -56,6 +64,10 @@ _BY_NAME = {entry.name: entry for entry in CATALOG}
 PLANNER = "planner"
 EXPERT = "expert"
 HDR_IL = "hdr_il"
+# The whole-demo baselines, what ``hdril reproduce`` adds to every comparison by default.
+BASELINE_ROWS: tuple[str, ...] = tuple(
+    e.name for e in CATALOG if e.family == "baseline" and not e.name.endswith("_multi")
+)
 # The trained rows of Table 2, in its order: what ``hdril reproduce`` trains by default.
 TABLE_2: tuple[str, ...] = tuple(e.name for e in CATALOG if e.paper and e.trainable)
 
@@ -67,6 +79,11 @@ def entry(name: str) -> Entry | None:
 def names(family: str | None = None) -> tuple[str, ...]:
     """Every name, or those of one family, in catalogue order."""
     return tuple(e.name for e in CATALOG if family is None or e.family == family)
+
+
+def learned_names() -> tuple[str, ...]:
+    """The trained dynamics variants (single and Multi): what ``--variants`` chooses from."""
+    return tuple(e.name for e in CATALOG if e.trainable and e.family in ("single", "multi"))
 
 
 def trainable_names() -> tuple[str, ...]:
