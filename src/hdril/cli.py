@@ -329,6 +329,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         gifs=args.gifs,
         extra_fit_args=tuple(args.fit_arg),
         budgets=budgets,
+        seeds=tuple(args.seeds) if args.seeds is not None else None,
+        baselines=() if args.no_baselines else (tuple(args.baselines) if args.baselines else None),
     )
     request.check()
     from rich.progress import Progress
@@ -427,7 +429,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from hdril import __version__
-    from hdril.models.catalog import trainable_names
+    from hdril.models.catalog import learned_names
     from hdril.reproduce import SCALES
     from hdril.sim.scene import GraspMode
     from hdril.sim.seeding import SPLITS
@@ -547,7 +549,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=cmd_evaluate)
 
     rp = sub.add_parser(
-        "reproduce", help="generate, train every Table 2 variant and HDR-IL, evaluate, compare"
+        "reproduce",
+        help="generate, train every Table 2 variant and HDR-IL, fit baselines, evaluate, compare",
     )
     rp.add_argument("--task", required=True, choices=sorted(TASKS))
     rp.add_argument("--scale", required=True, choices=list(SCALES))
@@ -557,13 +560,24 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--data-dir", type=path_arg, help="where the train/test files live (default <out>/data)"
     )
-    rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--seed", type=int, default=0, help="data seed (alone: also training seed)")
+    rp.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        help="training seeds: each learned model once per seed on the same data; mean ± s.d.",
+    )
+    bl = rp.add_mutually_exclusive_group()
+    bl.add_argument(
+        "--baselines", nargs="+", help="closed-form baselines (default: average nearest ridge)"
+    )
+    bl.add_argument("--no-baselines", action="store_true", help="no baseline rows")
     rp.add_argument("--workers", type=int, default=2, help="simulator processes")
     rp.add_argument("--jobs", type=int, default=2, help="trainings run at once")
     rp.add_argument(
         "--variants",
         nargs="+",
-        choices=trainable_names(),
+        choices=learned_names(),
         metavar="VARIANT",
         help="Table 2 variants (default: all configured)",
     )

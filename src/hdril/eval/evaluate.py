@@ -41,6 +41,7 @@ from hdril.eval.projection import Projection, Projector, planner_accuracy
 from hdril.eval.stats import Rate
 from hdril.models import catalog
 from hdril.models.base import DynamicsModel
+from hdril.models.baselines import TrajectoryBaseline
 from hdril.models.loading import load_checkpoint
 from hdril.models.metrics import grouped_error, tick_error_cm
 from hdril.models.planner import Planner
@@ -85,7 +86,11 @@ class EvaluationRequest:
             raise HdrilError("--planner needs a dynamics checkpoint (--ckpt) to plan for")
 
 
-def default_label(model: DynamicsModel | None, planner: Planner | None) -> str:
+# What a dynamics checkpoint may hold: a learned variant, or a closed-form baseline.
+Predictor = DynamicsModel | TrajectoryBaseline
+
+
+def default_label(model: Predictor | None, planner: Planner | None) -> str:
     """The catalogue's label of what is evaluated (HDR-IL for its planner + ResInt Multi)."""
     if model is None:
         return catalog.label(catalog.EXPERT)
@@ -96,11 +101,11 @@ def default_label(model: DynamicsModel | None, planner: Planner | None) -> str:
     return combined or f"{catalog.label(variant)} + planner"
 
 
-def _load_models(request: EvaluationRequest) -> tuple[DynamicsModel | None, Planner | None]:
+def _load_models(request: EvaluationRequest) -> tuple[Predictor | None, Planner | None]:
     model = planner = None
     if request.checkpoint is not None:
         loaded = load_checkpoint(request.checkpoint)
-        if not isinstance(loaded, DynamicsModel):
+        if not isinstance(loaded, DynamicsModel | TrajectoryBaseline):
             raise HdrilError(
                 f"{request.checkpoint}: a {type(loaded).__name__}, not a dynamics model "
                 "(pass a planner with --planner)"
@@ -144,7 +149,7 @@ class Projected:
 
     meta: DatasetMeta
     spec: DataSpec
-    model: DynamicsModel | None
+    model: Predictor | None
     planner: Planner | None
     index: np.ndarray  # (N,) demo indices of the starts
     demos: np.ndarray  # (N, T, F)
@@ -360,6 +365,7 @@ def record(
         "success": success,
         "planner_accuracy": accuracy,
         "planner_confusion": confusion,
+        "baseline_fit": model.fit_report() if isinstance(model, TrajectoryBaseline) else None,
         "rollouts": rollouts,
         "command": request.command,
         "versions": results.package_versions(),
