@@ -36,6 +36,15 @@ from hdril.errors import HdrilError
 from hdril.models.decoder import RecurrentDecoder
 from hdril.models.encoder import RecurrentEncoder
 from hdril.models.fc import FC_INITS, Activation, FcInit
+from hdril.models.fused import (
+    COMPUTE_DTYPES,
+    DECODER_INPUTS,
+    DECODER_KERNELS,
+    ComputeDtype,
+    DecoderInput,
+    DecoderKernel,
+    torch_dtype,
+)
 from hdril.models.graph import FeatureGraphAttention
 from hdril.models.latent import GaussianLatent
 from hdril.models.loading import CheckpointClassMixin
@@ -99,6 +108,20 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         lr_factor: plateau decay factor.
         lr_patience: plateau patience, in validation epochs.
         lr_min: floor of the decayed learning rates.
+        decoder_input: what a GRU decoder feeds back as its next input: ``fc_output`` (the FC
+            stack's output, a state: every FC layer inside every recurrent step; this
+            package's original reading) or ``gru_output`` (the paper's: the GRU's own output,
+            the FC stack a read-out of every tick). GRU decoders only.
+        decoder_kernel: ``fused`` runs the decoder's per-tick loop through
+            ``hdril.models.fused`` (weights cast once per forward, weight gradients once per
+            sequence); ``modules`` through its ``nn.Module`` calls, the reference. The same
+            function either way (float32: equal up to summation order).
+        compute_dtype: dtype of the fused decoder's matmuls, in training and evaluation;
+            ``bfloat16`` keeps float32 master weights and gradients, and the recurrent state,
+            loss, KL, normalisation and metrics in float32. Needs ``decoder_kernel: fused``.
+        batch_sub_models: Multi models only: the per-primitive decoders run as one batched
+            computation (stacked weights; shorter primitives padded, their padding left out of
+            the loss) instead of one after another. Needs ``decoder_kernel: fused``.
     """
 
     variant: ClassVar[str] = "dynamics"
@@ -137,9 +160,26 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         lr_factor: float = 0.5,
         lr_patience: int = 2,
         lr_min: float = 1e-6,
+        decoder_input: DecoderInput = "fc_output",
+        decoder_kernel: DecoderKernel = "fused",
+        compute_dtype: ComputeDtype = "bfloat16",
+        batch_sub_models: bool = True,
     ) -> None:
         super().__init__()
         name = type(self).__name__
+        for arg, value, allowed in (
+            ("decoder_input", decoder_input, DECODER_INPUTS),
+            ("decoder_kernel", decoder_kernel, DECODER_KERNELS),
+            ("compute_dtype", compute_dtype, COMPUTE_DTYPES),
+        ):
+            _require(
+                value in allowed, f"{name}: {arg} must be one of {list(allowed)}, got {value!r}"
+            )
+        _require(
+            decoder_kernel == "fused" or compute_dtype == "float32",
+            f"{name}: compute_dtype {compute_dtype!r} needs decoder_kernel: fused "
+            "(the module path runs in float32)",
+        )
         _require(
             lr_schedule in ("constant", "plateau", "cosine"),
             f"{name}: lr_schedule must be constant, plateau or cosine, got {lr_schedule!r}",
@@ -260,6 +300,7 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
             hp.decoder_fc_layers,
             hp.fc_activation,
             fc_init=hp.get("fc_init", "torch"),
+            decoder_input=hp.get("decoder_input", "fc_output"),
         )
 
     def build_net(self) -> DynamicsNet:
@@ -289,19 +330,90 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         return states * self.norm_std + self.norm_mean
 
     # -- losses ----------------------------------------------------------------------------
+    # Checkpoints from before these options were written with the module path in float32.
+    LEGACY_HPARAMS: ClassVar[dict[str, Any]] = {
+        "decoder_kernel": "modules",
+        "compute_dtype": "float32",
+        "batch_sub_models": False,
+    }
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        saved = checkpoint.get("hyper_parameters") or {}
+        for key, legacy in self.LEGACY_HPARAMS.items():
+            if key not in saved:
+                self.hparams[key] = legacy
+
+    def _kernel(self) -> tuple[DecoderKernel, torch.dtype]:
+        hp = self.hparams
+        kernel = hp.get("decoder_kernel", "modules")
+        return kernel, torch_dtype(hp.get("compute_dtype", "float32"))
+
+    def run_net(
+        self, net: DynamicsNet, observed: Tensor, target: Tensor | None, steps: int, **kw: Any
+    ) -> NetOutput:
+        kernel, dtype = self._kernel()
+        return net(observed, target, steps, kernel=kernel, dtype=dtype, **kw)
+
     def window_loss(self, net: DynamicsNet, window: Tensor, sample: bool) -> dict[str, Tensor]:
         """Objective on one normalised window (B, k + m, F): k observed, m to predict."""
-        hp = self.hparams
         k = self.spec.observed
         observed, target = window[:, :k], window[:, k:]
-        out: NetOutput = net(observed, target, target.shape[1], hp.teacher_forcing, sample)
-        recon = F.mse_loss(out.pred, target)
+        teacher_forcing = self.hparams.teacher_forcing
+        out = self.run_net(
+            net, observed, target, target.shape[1], teacher_forcing=teacher_forcing, sample=sample
+        )
+        return self.loss_of(out, window)
+
+    def loss_of(self, out: NetOutput, window: Tensor) -> dict[str, Tensor]:
+        """Reconstruction, KL and encoder-step terms of ``out`` against its ``window``, float32."""
+        hp = self.hparams
+        target = window[:, self.spec.observed :]
+        recon = F.mse_loss(out.pred.float(), target)
         if out.next_states.shape[1]:
-            step = F.mse_loss(out.next_states, window[:, 1 : 1 + out.next_states.shape[1]])
+            step = F.mse_loss(out.next_states.float(), window[:, 1 : 1 + out.next_states.shape[1]])
         else:
             step = recon.new_zeros(())
         loss = recon + hp.kl_weight * out.kl + hp.encoder_step_weight * step
         return {"loss": loss, "recon": recon, "kl": out.kl, "encoder_step": step}
+
+    def batched_window_losses(self, windows: list[Tensor], sample: bool) -> list[dict[str, Tensor]]:
+        """``window_loss`` of every sub-model, their decoders run as one batched computation.
+
+        Each sub-model's encoder and latent run as in ``window_loss`` (in the same order, so
+        the same random draws); the decoders then decode the longest window's length together,
+        and each keeps the ticks of its own window: a decoder is causal, so the padding ticks
+        after them change nothing before them, and they are left out of the loss.
+        """
+        k = self.spec.observed
+        _, dtype = self._kernel()
+        encoded = DynamicsNet.encode_group(
+            list(self.nets),  # type: ignore[arg-type]
+            [w[:, :k] for w in windows],
+            [w[:, k:] for w in windows],
+            [w.shape[1] - k for w in windows],
+            self.hparams.teacher_forcing,
+            sample,
+            None,
+            dtype,
+        )
+        longest = max(w.shape[1] - k for w in windows)
+        decoders = [net.decoder for net in self.nets]
+        z = torch.stack([lat.z for _, lat in encoded])
+        pred = RecurrentDecoder.fused(decoders, z, longest, dtype)  # type: ignore[arg-type]
+        parts = []
+        for net, window, (enc, lat), decoded in zip(self.nets, windows, encoded, pred.unbind(0)):
+            out = net.finish(decoded[:, : window.shape[1] - k], window[:, :k], enc, lat)
+            parts.append(self.loss_of(out, window))
+        return parts
+
+    def batches_sub_models(self) -> bool:
+        kernel, _ = self._kernel()
+        return (
+            self.per_primitive
+            and bool(self.hparams.get("batch_sub_models", False))
+            and kernel == "fused"
+            and all(isinstance(net.decoder, RecurrentDecoder) for net in self.nets)
+        )
 
     def windows_of(self, batch: dict[str, Any]) -> list[Tensor]:
         """The normalised training windows of a batch: the demo, or one per primitive."""
@@ -314,9 +426,11 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         return [self.normalize(w) for w in batch["windows"]]
 
     def objective(self, batch: dict[str, Any], sample: bool) -> dict[str, Tensor]:
-        parts = [
-            self.window_loss(net, w, sample) for net, w in zip(self.nets, self.windows_of(batch))
-        ]
+        windows = self.windows_of(batch)
+        if self.batches_sub_models():
+            parts = self.batched_window_losses(windows, sample)
+        else:
+            parts = [self.window_loss(net, w, sample) for net, w in zip(self.nets, windows)]
         out = {key: torch.stack([p[key] for p in parts]).mean() for key in parts[0]}
         if self.per_primitive:
             for name, part in zip(self.spec.primitive_names, parts):
@@ -337,12 +451,14 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         trajectory = self.normalize(observed)
         if not self.per_primitive:
             steps = self.spec.num_ticks - k
-            pred = self.nets[0](trajectory, None, steps, False, sample).pred
+            pred = self.run_net(
+                self.nets[0], trajectory, None, steps, teacher_forcing=False, sample=sample
+            ).pred
             return self.denormalize(pred)
         for net, (start, end) in zip(self.nets, self.spec.primitive_bounds()):
             seed = trajectory[:, :k] if start == 0 else trajectory[:, start - k : start]
             steps = end - max(start, k)
-            pred = net(seed, None, steps, False, sample).pred
+            pred = self.run_net(net, seed, None, steps, teacher_forcing=False, sample=sample).pred
             trajectory = torch.cat([trajectory, pred], dim=1)
         return self.denormalize(trajectory[:, k:])
 

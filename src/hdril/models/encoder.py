@@ -15,16 +15,24 @@ The original also applied attention "on the recurrent state"; its exact form is 
 ``state_graph`` is this package's reading: after every step the top GRU layer's hidden state is
 read out as one value per feature node, mixed by graph attention and added back. It needs a
 per-step loop, so it is off unless asked for (``gat_on_state``).
+
+``fused`` runs a group of same-shaped encoders over inputs known in advance (teacher forcing, or
+reading the observed states only) through ``hdril.models.fused``: one batched GRU and FC stack for
+all of them, windows of different lengths padded at the end (a GRU is causal, so each encoder's
+outputs up to its own length are those of its unpadded window).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from hdril.models.fc import Activation, FcInit, mlp
+from hdril.models.fused import StackedLinear, encode_gru, stacked_stack
 from hdril.models.graph import FeatureGraphAttention
 
 
@@ -102,3 +110,40 @@ class RecurrentEncoder(nn.Module):
         if self.residual_indices:
             final = torch.cat([final, observed[:, -1, self.residual_indices]], dim=-1)
         return EncoderOutput(stats=self.fc(final), next_states=next_states)
+
+    @property
+    def fusable(self) -> bool:
+        """Whether ``fused`` can run this encoder (not with attention on the recurrent state)."""
+        return self.state_graph is None
+
+    @staticmethod
+    def fused(
+        encoders: Sequence[RecurrentEncoder],
+        inputs: Sequence[Tensor],
+        observed: int,
+        dtype: torch.dtype,
+    ) -> list[EncoderOutput]:
+        """``forward`` of each encoder over its whole input sequence ``inputs[g]`` (B, S_g, F),
+        whose first ``observed`` states are the observed ones, as one batched computation;
+        matmuls in ``dtype``."""
+        lengths = [x.shape[1] for x in inputs]
+        longest = max(lengths)
+        embedded = []
+        for encoder, x in zip(encoders, inputs):
+            e = encoder._embed(x)
+            embedded.append(F.pad(e, (0, 0, 0, longest - e.shape[1])))
+        out = encode_gru([e.gru for e in encoders], torch.stack(embedded), dtype)  # (G, B, S, H)
+        g, b = out.shape[:2]
+        heads = StackedLinear.of([e.next_state for e in encoders], dtype)
+        next_all = heads(out.reshape(g, b * longest, -1)).float().reshape(g, b, longest, -1)
+        finals = []
+        for k, (encoder, x, seq) in enumerate(zip(encoders, inputs, out.unbind(0))):
+            final = seq[:, lengths[k] - 1]
+            if encoder.residual_indices:
+                final = torch.cat([final, x[:, observed - 1, encoder.residual_indices]], dim=-1)
+            finals.append(final)
+        stats = stacked_stack([e.fc for e in encoders], dtype)(torch.stack(finals)).float()
+        return [
+            EncoderOutput(stats=s, next_states=n[:, : length - 1])
+            for s, n, length in zip(stats.unbind(0), next_all.unbind(0), lengths)
+        ]

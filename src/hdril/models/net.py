@@ -6,14 +6,17 @@ nothing about data files, losses or optimisers.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 import torch
 from torch import Tensor, nn
 
-from hdril.models.encoder import RecurrentEncoder
-from hdril.models.latent import GaussianLatent
+from hdril.models.decoder import RecurrentDecoder
+from hdril.models.encoder import EncoderOutput, RecurrentEncoder
+from hdril.models.fused import DecoderKernel
+from hdril.models.latent import GaussianLatent, LatentSample
 
 EncoderReads = Literal["window", "observed"]
 Output = Literal["absolute", "delta"]
@@ -61,8 +64,91 @@ class DynamicsNet(nn.Module):
         teacher_forcing: bool,
         sample: bool,
         generator: torch.Generator | None = None,
+        kernel: DecoderKernel = "modules",
+        dtype: torch.dtype = torch.float32,
     ) -> NetOutput:
-        """Predict ``steps`` states after ``observed``; ``target`` feeds teacher forcing only."""
+        """Predict ``steps`` states after ``observed``; ``target`` feeds teacher forcing only.
+
+        ``kernel="fused"`` runs the decoder through ``hdril.models.fused`` with its matmuls in
+        ``dtype``; ``"modules"`` (the reference) through its modules, in float32.
+        """
+        if kernel == "fused":
+            group = DynamicsNet.encode_group(
+                [self], [observed], [target], [steps], teacher_forcing, sample, generator, dtype
+            )
+            enc, lat = group[0]
+        else:
+            enc, lat = self.encode(observed, target, steps, teacher_forcing, sample, generator)
+        if kernel == "fused":
+            decoder = self.decoder
+            if isinstance(decoder, RecurrentDecoder):
+                pred = RecurrentDecoder.fused([decoder], lat.z.unsqueeze(0), steps, dtype).squeeze(
+                    0
+                )
+            else:
+                pred = decoder.fused(lat.z, steps, dtype)
+        else:
+            pred = self.decoder(lat.z, steps)
+        return self.finish(pred, observed, enc, lat)
+
+    def finish(
+        self, pred: Tensor, observed: Tensor, enc: EncoderOutput, lat: LatentSample
+    ) -> NetOutput:
+        """The decoder's raw output ``pred`` as predicted states (``delta``: offsets added)."""
+        if self.output == "delta":
+            pred = pred + observed[:, -1:]
+        return NetOutput(pred, enc.next_states, lat.kl, lat.mean, lat.std)
+
+    def encoder_inputs(
+        self, observed: Tensor, target: Tensor | None, teacher_forcing: bool
+    ) -> Tensor | None:
+        """The encoder's whole input sequence when known in advance; None when it free-runs."""
+        if self.encoder_reads == "observed":
+            return observed
+        if not teacher_forcing:
+            return None
+        if target is None:
+            raise ValueError("teacher forcing needs the target states")
+        return torch.cat([observed, target], dim=1)
+
+    @staticmethod
+    def encode_group(
+        nets: Sequence[DynamicsNet],
+        observed: Sequence[Tensor],
+        target: Sequence[Tensor | None],
+        steps: Sequence[int],
+        teacher_forcing: bool,
+        sample: bool,
+        generator: torch.Generator | None,
+        dtype: torch.dtype,
+    ) -> list[tuple[EncoderOutput, LatentSample]]:
+        """``encode`` of every net, their encoders fused into one batched computation where
+        their inputs are known in advance (``RecurrentEncoder.fused``); latents drawn in order."""
+        inputs = [
+            n.encoder_inputs(o, t, teacher_forcing) for n, o, t in zip(nets, observed, target)
+        ]
+        if all(x is not None for x in inputs) and all(n.encoder.fusable for n in nets):
+            k = observed[0].shape[1]
+            encoded = RecurrentEncoder.fused([n.encoder for n in nets], inputs, k, dtype)  # type: ignore[arg-type]
+            return [
+                (enc, net.latent(enc.stats, sample=sample, generator=generator))
+                for net, enc in zip(nets, encoded)
+            ]
+        return [
+            net.encode(o, t, s, teacher_forcing, sample, generator)
+            for net, o, t, s in zip(nets, observed, target, steps)
+        ]
+
+    def encode(
+        self,
+        observed: Tensor,
+        target: Tensor | None,
+        steps: int,
+        teacher_forcing: bool,
+        sample: bool,
+        generator: torch.Generator | None = None,
+    ) -> tuple[EncoderOutput, LatentSample]:
+        """The encoder's output and the latent drawn from it."""
         if self.encoder_reads == "observed":
             enc = self.encoder(observed, observed[:, :0], 0)
         elif teacher_forcing:
@@ -72,7 +158,4 @@ class DynamicsNet(nn.Module):
         else:
             enc = self.encoder(observed, None, steps)
         lat = self.latent(enc.stats, sample=sample, generator=generator)
-        pred = self.decoder(lat.z, steps)
-        if self.output == "delta":
-            pred = pred + observed[:, -1:]
-        return NetOutput(pred, enc.next_states, lat.kl, lat.mean, lat.std)
+        return enc, lat

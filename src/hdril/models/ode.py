@@ -15,6 +15,7 @@ from torch import Tensor, nn
 from torchdiffeq import odeint
 
 from hdril.models.fc import Activation, FcInit, mlp
+from hdril.models.fused import fused_field, stacked_stack
 
 FIXED_SOLVERS = ("euler", "midpoint", "rk4", "explicit_adams", "implicit_adams")
 ADAPTIVE_SOLVERS = ("dopri5", "dopri8", "bosh3", "fehlberg2", "adaptive_heun")
@@ -74,3 +75,23 @@ class ODEDecoder(nn.Module):
             atol=self.atol,
         )  # (steps + 1, B, H)
         return self.fc(h[1:].transpose(0, 1))
+
+    def fused(self, z: Tensor, steps: int, dtype: torch.dtype) -> Tensor:
+        """``forward`` with the field's and read-out's weights cast once to ``dtype`` and the
+        field's weight gradients taken once over all solver evaluations; the ODE state and the
+        returned states (B, steps, F) are float32."""
+        z = z.float()
+        t = torch.arange(steps + 1, dtype=z.dtype, device=z.device)
+        h = odeint(
+            fused_field(self.field.net, dtype),
+            z,
+            t,
+            method=self.solver,
+            options=self.options,
+            rtol=self.rtol,
+            atol=self.atol,
+        )
+        states = h[1:].transpose(0, 1)  # (B, steps, H)
+        b = states.shape[0]
+        out = stacked_stack([self.fc], dtype)(states.reshape(1, b * steps, -1))
+        return out.float().reshape(b, steps, -1)

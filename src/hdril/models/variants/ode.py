@@ -41,6 +41,11 @@ class ODE(DynamicsModel):
             )
         if ode_step_size <= 0 or ode_rtol <= 0 or ode_atol <= 0 or ode_field_layers < 1:
             raise HdrilError("ODE: step size and tolerances must be positive, field layers >= 1")
+        if kwargs.get("decoder_input", "fc_output") != "fc_output":
+            raise HdrilError(
+                "ODE: decoder_input applies to GRU decoders only; the ODE decoder has no "
+                "recurrent input (leave it at fc_output)"
+            )
         super().__init__(**kwargs)
 
     def build_decoder(self) -> nn.Module:
