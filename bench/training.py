@@ -1,12 +1,22 @@
-"""Training throughput of each dynamics-model variant at the paper's sizes, on this CPU.
+"""Training throughput of each variant at the paper's sizes: the reference path beside the fast one.
 
-For each variant config (``conf/<task>/<variant>.yaml``, Table 1 sizes unless overridden) it runs
-Lightning ``fit`` for a few batches, ``--repeats`` times, and reports the median training
-throughput (demos/s; a demo is one sequence, or one set of per-primitive windows for Multi), the
-median free-running validation throughput, and the estimated epoch and total time for
-``--demos`` demos (90/10 train/validation split, ``--epochs`` epochs).
+For each variant config (``conf/<task>/<variant>.yaml``, Table 1 sizes) it builds two models of
+the same weights: the **reference** path (``decoder_kernel: modules``, ``compute_dtype:
+float32``, Multi sub-models one after another; the planner's ``kernel: modules``) and the
+**new** path (the classes' defaults, or ``--new KEY=VALUE`` overrides). On the same data, batch
+size and threads, it runs Lightning ``fit`` for a few batches per path, the two paths interleaved
+``--repeats`` times so that load from other processes hits both alike, and reports medians:
 
-    .venv/bin/python bench/training.py --data /tmp/m/train.h5 --repeats 3 --batches 4
+* train demos/s (a demo is one sequence, or one demo's set of per-primitive windows for Multi;
+  the first batch of each fit pays for warm-up and is not timed);
+* validation demos/s: the free-running rollout without gradients (planner: its boundary
+  decisions), as ``hdril evaluate`` and the validation metric use it;
+* the loss of both paths on one fixed batch with the same weights and no sampling, and their
+  relative difference.
+
+The load average before and after is printed: on a shared machine only the ratios mean much.
+
+    .venv/bin/python bench/training.py --data /tmp/m/train.h5 --repeats 3 --batches 3
 
 It needs a dataset file; make one with ``hdril generate --task table_lift --split train ...``.
 """
@@ -14,6 +24,7 @@ It needs a dataset file; make one with ``hdril generate --task table_lift --spli
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from pathlib import Path
@@ -24,7 +35,7 @@ import torch
 import yaml
 
 from hdril.data.datamodule import DemoDataModule
-from hdril.models.base import DynamicsModel
+from hdril.models.planner import Planner
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = (
@@ -37,7 +48,10 @@ VARIANTS = (
     "res_multi",
     "int_multi",
     "resint_multi",
+    "planner",
 )
+REFERENCE = {"decoder_kernel": "modules", "compute_dtype": "float32", "batch_sub_models": False}
+PLANNER_REFERENCE = {"kernel": "modules", "compute_dtype": "float32"}
 
 
 class _Timer(L.Callback):
@@ -58,51 +72,104 @@ class _Timer(L.Callback):
             self.end = time.perf_counter()
 
 
-def _model_class(path: str) -> type[DynamicsModel]:
+def _model_class(path: str) -> type[L.LightningModule]:
     module, name = path.rsplit(".", 1)
     return getattr(__import__(module, fromlist=[name]), name)
 
 
+def _parse_overrides(items: list[str]) -> dict[str, Any]:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--new takes KEY=VALUE, got {item!r}")
+        out[key] = yaml.safe_load(value)
+    return out
+
+
+def _train_rate(
+    model: L.LightningModule, dm: DemoDataModule, batches: int, clip: float | None
+) -> float:
+    timer = _Timer()
+    trainer = L.Trainer(
+        max_epochs=1,
+        limit_train_batches=batches + 1,
+        limit_val_batches=0,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        gradient_clip_val=clip,
+        callbacks=[timer],
+    )
+    trainer.fit(model, datamodule=dm)
+    assert timer.start is not None and timer.end is not None
+    return timer.batches * dm.batch_size / (timer.end - timer.start)
+
+
+@torch.no_grad()
+def _validation_rate(model: L.LightningModule, states: torch.Tensor, observed: int) -> float:
+    model.eval()
+
+    def run() -> None:
+        if isinstance(model, Planner):
+            windows, _ = model.boundary_samples(states)
+            model(windows)
+        else:
+            model.rollout(states[:, :observed])
+
+    run()  # warm-up
+    t0 = time.perf_counter()
+    run()
+    rate = states.shape[0] / (time.perf_counter() - t0)
+    model.train()
+    return rate
+
+
+@torch.no_grad()
+def _loss(model: L.LightningModule, batch: dict[str, Any]) -> float:
+    if isinstance(model, Planner):
+        windows, labels = model.boundary_samples(batch["states"])
+        return float(model.loss(model(windows), labels))
+    return float(model.objective(batch, sample=False)["loss"])
+
+
 def bench_variant(
-    task: str, variant: str, data: Path, batches: int, batch_size: int, repeats: int
+    task: str,
+    variant: str,
+    data: Path,
+    batches: int,
+    batch_size: int,
+    repeats: int,
+    new: dict[str, Any],
 ) -> dict[str, float]:
     config = yaml.safe_load((ROOT / "conf" / task / f"{variant}.yaml").read_text())
     cls = _model_class(config["model"]["class_path"])
     init = dict(config["model"].get("init_args", {}))
+    reference = PLANNER_REFERENCE if issubclass(cls, Planner) else REFERENCE
     windows = config["data"].get("windows", "demo")
+    clip = (config.get("trainer") or {}).get("gradient_clip_val")
     dm = DemoDataModule(data, windows=windows, batch_size=batch_size, val_fraction=0.1)
-    train_rates, val_rates = [], []
-    for repeat in range(repeats):
-        L.seed_everything(repeat, verbose=False)
-        model = cls(data=dm.spec_dict, **init)
-        timer = _Timer()
-        trainer = L.Trainer(
-            max_epochs=1,
-            limit_train_batches=batches + 1,
-            limit_val_batches=0,
-            logger=False,
-            enable_checkpointing=False,
-            enable_progress_bar=False,
-            enable_model_summary=False,
-            gradient_clip_val=config.get("trainer", {}).get("gradient_clip_val"),
-            callbacks=[timer],
-        )
-        trainer.fit(model, datamodule=dm)
-        assert timer.start is not None and timer.end is not None
-        train_rates.append(timer.batches * batch_size / (timer.end - timer.start))
-        states = next(iter(dm.train_dataloader()))["states"]
-        model.eval()
-        with torch.no_grad():
-            model.rollout(states[:, : dm.spec.observed])  # warm-up
-            t0 = time.perf_counter()
-            model.rollout(states[:, : dm.spec.observed])
-            val_rates.append(states.shape[0] / (time.perf_counter() - t0))
-    params = sum(p.numel() for p in model.parameters())
-    return {
-        "params": float(params),
-        "train_seq_s": statistics.median(train_rates),
-        "val_seq_s": statistics.median(val_rates),
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    rates: dict[str, dict[str, list[float]]] = {
+        path: {"train": [], "val": []} for path in ("old", "new")
     }
+    losses: dict[str, float] = {}
+    for repeat in range(repeats):
+        for path in ("old", "new"):
+            L.seed_everything(repeat, verbose=False)
+            model = cls(data=dm.spec_dict, **init, **(reference if path == "old" else new))
+            if repeat == 0:
+                losses[path] = _loss(model, batch)  # same seed: the same weights in both paths
+            rates[path]["train"].append(_train_rate(model, dm, batches, clip))
+            rates[path]["val"].append(_validation_rate(model, batch["states"], dm.spec.observed))
+    params = sum(p.numel() for p in model.parameters())
+    result = {"params": float(params), "loss_old": losses["old"], "loss_new": losses["new"]}
+    for path in ("old", "new"):
+        for stage in ("train", "val"):
+            result[f"{stage}_{path}"] = statistics.median(rates[path][stage])
+    return result
 
 
 def main() -> None:
@@ -110,34 +177,45 @@ def main() -> None:
     parser.add_argument("--data", type=Path, required=True, help="a training dataset file")
     parser.add_argument("--task", default="table_lift")
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
-    parser.add_argument("--batches", type=int, default=4, help="timed batches per run")
+    parser.add_argument("--batches", type=int, default=3, help="timed batches per fit")
     parser.add_argument("--batch-size", type=int, default=32)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
-    parser.add_argument("--demos", type=int, default=2500, help="dataset size to extrapolate to")
-    parser.add_argument("--epochs", type=int, default=200, help="epochs to extrapolate to")
+    parser.add_argument(
+        "--new",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="model options of the new path (default: the classes' defaults)",
+    )
     args = parser.parse_args()
+    new = _parse_overrides(args.new)
     torch.set_num_threads(args.threads)
-    n_val = round(0.1 * args.demos)
-    n_train = args.demos - n_val
+    load = os.getloadavg()
     print(
         f"# {args.task}, batch {args.batch_size}, {args.batches} timed batches x {args.repeats} "
-        f"runs (median), {args.threads} thread(s); estimate for {args.demos} demos "
-        f"({n_train} train / {n_val} val), {args.epochs} epochs"
+        f"interleaved runs per path (median), {args.threads} thread(s), {os.cpu_count()} CPUs; "
+        f"new path: {new or 'class defaults'}; load average {load[0]:.1f} / {load[1]:.1f}"
     )
-    header = "| variant | params | train demos/s | val demos/s | epoch (s) | total (h) |"
-    print(header)
-    print("|---|---|---|---|---|---|")
+    print(
+        "| variant | params | train old | train new | x | val old | val new | x "
+        "| loss float32 | loss new | rel. diff |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for variant in args.variants:
         r = bench_variant(
-            args.task, variant, args.data, args.batches, args.batch_size, args.repeats
+            args.task, variant, args.data, args.batches, args.batch_size, args.repeats, new
         )
-        epoch = n_train / r["train_seq_s"] + n_val / r["val_seq_s"]
+        diff = abs(r["loss_new"] - r["loss_old"]) / max(abs(r["loss_old"]), 1e-12)
         print(
-            f"| {variant} | {r['params'] / 1e6:.2f} M | {r['train_seq_s']:.1f} | "
-            f"{r['val_seq_s']:.1f} | {epoch:.0f} | {epoch * args.epochs / 3600:.1f} |",
+            f"| {variant} | {r['params'] / 1e6:.2f} M | {r['train_old']:.1f} | "
+            f"{r['train_new']:.1f} | {r['train_new'] / r['train_old']:.2f} | "
+            f"{r['val_old']:.1f} | {r['val_new']:.1f} | {r['val_new'] / r['val_old']:.2f} | "
+            f"{r['loss_old']:.5f} | {r['loss_new']:.5f} | {diff:.1e} |",
             flush=True,
         )
+    load = os.getloadavg()
+    print(f"# load average after: {load[0]:.1f} / {load[1]:.1f}")
 
 
 if __name__ == "__main__":

@@ -143,7 +143,7 @@ class StackedLinear:
         return torch.baddbmm(self.bias.unsqueeze(1), x, self.weight.transpose(1, 2))
 
 
-def _stacked_gru(grus: Sequence[nn.GRU], dtype: torch.dtype) -> list[tuple[StackedLinear, ...]]:
+def stacked_gru(grus: Sequence[nn.GRU], dtype: torch.dtype) -> list[tuple[StackedLinear, ...]]:
     """Per layer, (input-to-gates, hidden-to-gates) of G GRUs as stacked Linear layers."""
     return [
         tuple(
@@ -212,7 +212,7 @@ def decode_gru(
     zeros first; ``"gru_output"``: the top GRU layer's previous output, and the FC stack reads
     all ticks out at once after the loop.
     """
-    gru_layers = _stacked_gru(grus, dtype)
+    gru_layers = stacked_gru(grus, dtype)
     fc = stacked_stack(fcs, dtype)
     z = z.float()
     h = [z for _ in gru_layers]
@@ -249,7 +249,7 @@ def encode_gru(grus: Sequence[nn.GRU], inputs: Tensor, dtype: torch.dtype) -> Te
     ticks; only the hidden-to-gate product runs per tick."""
     x = inputs
     g, b, s = x.shape[:3]
-    for ih, hh in _stacked_gru(grus, dtype):
+    for ih, hh in stacked_gru(grus, dtype):
         gates_in = ih(x.reshape(g, b * s, -1)).float().reshape(g, b, s, -1)
         h = gates_in.new_zeros(g, b, grus[0].hidden_size)
         outputs = []

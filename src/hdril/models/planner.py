@@ -33,6 +33,17 @@ from torch import Tensor, nn
 from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.models.fc import Activation, mlp
+from hdril.models.fused import (
+    COMPUTE_DTYPES,
+    DECODER_KERNELS,
+    ComputeDtype,
+    DecoderKernel,
+    encode_gru,
+    gru_cell,
+    stacked_gru,
+    stacked_stack,
+    torch_dtype,
+)
 from hdril.models.graph import FeatureGraphAttention
 from hdril.models.loading import CheckpointClassMixin
 
@@ -81,6 +92,11 @@ class Planner(CheckpointClassMixin, L.LightningModule):
         gat_skip: also feed the raw state to the GRU next to the attention output.
         softmax_before_loss: the original's flaw (see module docstring).
         first_state_only: the original's flaw (see module docstring).
+        kernel: ``fused`` runs the network through ``hdril.models.fused`` (weights cast once per
+            forward, the encoder GRU's weight gradients once per window); ``modules`` through
+            its ``nn.Module`` calls, the reference. The same function either way.
+        compute_dtype: dtype of the fused kernel's matmuls (``bfloat16``: float32 master
+            weights, GRU state, logits and loss). Needs ``kernel: fused``.
     """
 
     variant: ClassVar[str] = "planner"
@@ -105,8 +121,20 @@ class Planner(CheckpointClassMixin, L.LightningModule):
         gat_skip: bool = False,
         softmax_before_loss: bool = False,
         first_state_only: bool = False,
+        kernel: DecoderKernel = "fused",
+        compute_dtype: ComputeDtype = "bfloat16",
     ) -> None:
         super().__init__()
+        if kernel not in DECODER_KERNELS or compute_dtype not in COMPUTE_DTYPES:
+            raise HdrilError(
+                f"Planner: kernel must be one of {list(DECODER_KERNELS)} and compute_dtype one of "
+                f"{list(COMPUTE_DTYPES)}, got {kernel!r}, {compute_dtype!r}"
+            )
+        if kernel == "modules" and compute_dtype != "float32":
+            raise HdrilError(
+                f"Planner: compute_dtype {compute_dtype!r} needs kernel: fused "
+                "(the module path runs in float32)"
+            )
         if data is None:
             raise HdrilError(
                 "Planner: 'data' (the dataset layout) is missing; hdril fit links it from the "
@@ -169,10 +197,29 @@ class Planner(CheckpointClassMixin, L.LightningModule):
         if self.hparams.first_state_only:
             window = window[:, :1]
         x = self.graph(window) if self.graph is not None else window
+        if self.hparams.get("kernel", "modules") == "fused":
+            return self._fused(x, window[:, -1], torch_dtype(self.hparams.compute_dtype))
         _, h = self.encoder_gru(x)
         latent = self.encoder_fc(h[-1])
         out, _ = self.decoder_gru(window[:, -1:], latent.unsqueeze(0))
         return self.decoder_fc(out[:, 0])
+
+    def _fused(self, x: Tensor, last: Tensor, dtype: torch.dtype) -> Tensor:
+        """``forward``'s network through ``hdril.models.fused``; float32 logits."""
+        out = encode_gru([self.encoder_gru], x.unsqueeze(0), dtype)  # (1, B, H, hidden)
+        latent = stacked_stack([self.encoder_fc], dtype)(out[:, :, -1]).float()
+        ((ih, hh),) = stacked_gru([self.decoder_gru], dtype)
+        h = gru_cell(last.unsqueeze(0), latent, ih, hh)
+        return stacked_stack([self.decoder_fc], dtype)(h).float().squeeze(0)
+
+    # Checkpoints from before these options were written with the module path in float32.
+    LEGACY_HPARAMS: ClassVar[dict[str, Any]] = {"kernel": "modules", "compute_dtype": "float32"}
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        saved = checkpoint.get("hyper_parameters") or {}
+        for key, legacy in self.LEGACY_HPARAMS.items():
+            if key not in saved:
+                self.hparams[key] = legacy
 
     def normalize(self, states: Tensor) -> Tensor:
         return (states - self.norm_mean) / self.norm_std

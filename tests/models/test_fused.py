@@ -1,0 +1,229 @@
+"""The fast training paths against the reference module path: losses, gradients, batching,
+determinism, the decoder-input option and old checkpoints."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import pytest
+import torch
+
+from hdril.data.datamodule import DemoDataModule
+from hdril.errors import HdrilError
+from hdril.models import variants as V
+from hdril.models.base import DynamicsModel
+from hdril.models.loading import load_checkpoint
+from hdril.models.planner import Planner
+
+SMALL = {"hidden_size": 24, "encoder_fc_layers": 3, "decoder_fc_layers": 3}
+SINGLE = [V.GruGru, V.Res, V.Int, V.ResInt, V.ODE]
+MULTI = [V.GruGruMulti, V.ResMulti, V.IntMulti, V.ResIntMulti]
+REFERENCE = {"decoder_kernel": "modules", "compute_dtype": "float32", "batch_sub_models": False}
+FUSED32 = {"decoder_kernel": "fused", "compute_dtype": "float32"}
+BF16 = {"decoder_kernel": "fused", "compute_dtype": "bfloat16"}
+# Stated tolerances of the new paths' loss against the reference on the same batch and weights:
+# float32 differs by summation order only; bfloat16 matmuls (8 mantissa bits) by ~1e-3 relative.
+FLOAT32_RTOL = 1e-5
+BFLOAT16_RTOL = 2e-2
+
+
+def _batch(path: Path, cls: type) -> tuple[DemoDataModule, dict[str, Any]]:
+    windows = "primitive" if getattr(cls, "per_primitive", False) else "demo"
+    dm = DemoDataModule(path, windows=windows, batch_size=4, val_fraction=0.25)
+    dm.setup("fit")
+    return dm, next(iter(dm.train_dataloader()))
+
+
+def _model(cls: type, dm: DemoDataModule, seed: int = 0, **options: Any) -> L.LightningModule:
+    torch.manual_seed(seed)
+    if cls is Planner:
+        options = {k.replace("decoder_kernel", "kernel"): v for k, v in options.items()}
+        options.pop("batch_sub_models", None)
+    return cls(data=dm.spec_dict, **SMALL, **options)
+
+
+def _loss(model: L.LightningModule, batch: dict[str, Any], sample: bool = False) -> torch.Tensor:
+    if isinstance(model, Planner):
+        windows, labels = model.boundary_samples(batch["states"])
+        return model.loss(model(windows), labels)
+    return model.objective(batch, sample=sample)["loss"]
+
+
+def _grads(model: L.LightningModule) -> dict[str, torch.Tensor | None]:
+    return {n: None if p.grad is None else p.grad.clone() for n, p in model.named_parameters()}
+
+
+@pytest.mark.parametrize("cls", [*SINGLE, *MULTI, Planner], ids=lambda c: c.__name__)
+def test_new_paths_give_the_reference_loss_within_tolerance(
+    table_lift_train: Path, cls: type
+) -> None:
+    dm, batch = _batch(table_lift_train, cls)
+    reference = _loss(_model(cls, dm, **REFERENCE), batch)
+    fused32 = _loss(_model(cls, dm, **FUSED32), batch)
+    bf16 = _loss(_model(cls, dm, **BF16), batch)
+    assert torch.isfinite(reference)
+    torch.testing.assert_close(fused32, reference, rtol=FLOAT32_RTOL, atol=0)
+    torch.testing.assert_close(bf16, reference, rtol=BFLOAT16_RTOL, atol=0)
+    assert bf16.dtype == torch.float32
+
+
+@pytest.mark.parametrize("cls", [*SINGLE, *MULTI, Planner], ids=lambda c: c.__name__)
+def test_float32_fused_gradients_equal_the_reference(table_lift_train: Path, cls: type) -> None:
+    dm, batch = _batch(table_lift_train, cls)
+    models = [_model(cls, dm, **REFERENCE), _model(cls, dm, **FUSED32)]
+    for model in models:
+        _loss(model, batch).backward()
+    reference, fused = (_grads(m) for m in models)
+    for name, grad in reference.items():
+        assert (grad is None) == (fused[name] is None), name
+        if grad is not None:
+            scale = grad.abs().max().clamp_min(1e-8)
+            assert (fused[name] - grad).abs().max() / scale < 1e-4, name
+
+
+@pytest.mark.parametrize("cls", [*SINGLE, *MULTI, Planner], ids=lambda c: c.__name__)
+def test_gradients_reach_every_parameter_on_the_new_path(table_lift_train: Path, cls: type) -> None:
+    dm, batch = _batch(table_lift_train, cls)
+    model = _model(cls, dm)  # the class defaults: the new path
+    _loss(model, batch, sample=True).backward()
+    starved = [
+        n for n, p in model.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0
+    ]
+    assert not starved
+    assert all(p.grad.dtype == torch.float32 for p in model.parameters())
+
+
+@pytest.mark.parametrize("cls", MULTI, ids=lambda c: c.__name__)
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
+def test_batched_multi_step_equals_the_per_primitive_loop(
+    synthetic_peg: Path, cls: type, dtype: str
+) -> None:
+    """13 sub-models; windows of uneven length (the first primitive's has no seed before it)."""
+    for observed in (1, 2):
+        dm = DemoDataModule(synthetic_peg, windows="primitive", batch_size=3, observed=observed)
+        dm.setup("fit")
+        batch = next(iter(dm.train_dataloader()))
+        assert len({w.shape[1] for w in batch["windows"]}) == 2
+        outs, grads = [], []
+        for batched in (False, True):
+            model = _model(
+                cls, dm, decoder_kernel="fused", compute_dtype=dtype, batch_sub_models=batched
+            )
+            assert model.batches_sub_models() == batched
+            torch.manual_seed(7)
+            out = model.objective(batch, sample=True)
+            out["loss"].backward()
+            outs.append(out)
+            grads.append(_grads(model))
+        tol = 1e-5 if dtype == "float32" else 1e-2
+        for key in outs[0]:
+            torch.testing.assert_close(outs[1][key], outs[0][key], rtol=tol, atol=1e-7)
+        for name, grad in grads[0].items():
+            assert grad is not None and grads[1][name] is not None, name
+            scale = grad.abs().max().clamp_min(1e-8)
+            limit = 1e-4 if dtype == "float32" else 5e-2
+            assert (grads[1][name] - grad).abs().max() / scale < limit, name
+
+
+@pytest.mark.parametrize("cls", [V.GruGru, V.ODE, V.ResIntMulti, Planner], ids=lambda c: c.__name__)
+def test_new_path_is_deterministic_under_a_fixed_seed(table_lift_train: Path, cls: type) -> None:
+    dm, batch = _batch(table_lift_train, cls)
+    runs = []
+    for _ in range(2):
+        model = _model(cls, dm, seed=3)
+        optimiser = torch.optim.Adam(model.parameters(), lr=1e-3)
+        torch.manual_seed(11)
+        losses = []
+        for _ in range(2):
+            optimiser.zero_grad()
+            loss = _loss(model, batch, sample=True)
+            loss.backward()
+            optimiser.step()
+            losses.append(loss.detach())
+        runs.append((torch.stack(losses), [p.detach().clone() for p in model.parameters()]))
+    assert torch.equal(runs[0][0], runs[1][0])
+    assert all(torch.equal(a, b) for a, b in zip(runs[0][1], runs[1][1]))
+
+
+@pytest.mark.parametrize("cls", [V.GruGru, V.ResIntMulti], ids=lambda c: c.__name__)
+def test_decoder_input_gru_output(table_lift_train: Path, cls: type[DynamicsModel]) -> None:
+    dm, batch = _batch(table_lift_train, cls)
+    k = dm.spec.observed
+    paper = _model(cls, dm, decoder_input="gru_output")
+    today = _model(cls, dm)
+    assert paper.nets[0].decoder.gru.input_size == SMALL["hidden_size"]
+    assert today.nets[0].decoder.gru.input_size == dm.spec.num_features
+    with torch.no_grad():
+        pred = paper.rollout(batch["states"][:, :k])
+        assert pred.shape == (4, dm.spec.num_ticks - k, dm.spec.num_features)
+        assert not torch.allclose(pred, today.rollout(batch["states"][:, :k]))
+    _loss(paper, batch, sample=True).backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in paper.parameters())
+    # the fused kernel and the modules compute the same function for this input too
+    reference = _loss(_model(cls, dm, decoder_input="gru_output", **REFERENCE), batch)
+    fused = _loss(_model(cls, dm, decoder_input="gru_output", **FUSED32), batch)
+    torch.testing.assert_close(fused, reference, rtol=FLOAT32_RTOL, atol=0)
+
+
+@pytest.mark.parametrize(
+    ("cls", "kwargs", "message"),
+    [
+        (V.GruGru, {"decoder_kernel": "cuda"}, "decoder_kernel must be one of"),
+        (V.GruGru, {"compute_dtype": "float16"}, "compute_dtype must be one of"),
+        (V.GruGru, {"decoder_input": "state"}, "decoder_input must be one of"),
+        (
+            V.GruGru,
+            {"decoder_kernel": "modules", "compute_dtype": "bfloat16"},
+            "needs decoder_kernel: fused",
+        ),
+        (V.ODE, {"decoder_input": "gru_output"}, "GRU decoders only"),
+        (Planner, {"kernel": "fast"}, "kernel must be one of"),
+        (Planner, {"kernel": "modules", "compute_dtype": "bfloat16"}, "needs kernel: fused"),
+    ],
+)
+def test_bad_options_are_clear_errors(
+    table_lift_train: Path, cls: type, kwargs: dict, message: str
+) -> None:
+    dm, _ = _batch(table_lift_train, cls)
+    with pytest.raises(HdrilError, match=message):
+        cls(data=dm.spec_dict, **SMALL, **kwargs)
+
+
+@pytest.mark.parametrize("cls", [V.ResIntMulti, Planner], ids=lambda c: c.__name__)
+def test_checkpoints_without_the_options_load_on_the_reference_path(
+    table_lift_train: Path, tmp_path: Path, cls: type
+) -> None:
+    dm, batch = _batch(table_lift_train, cls)
+    model = _model(cls, dm, **REFERENCE)
+    trainer = L.Trainer(
+        max_steps=1, logger=False, enable_checkpointing=False, enable_progress_bar=False
+    )
+    trainer.fit(model, datamodule=dm)
+    ckpt = tmp_path / "old.ckpt"
+    trainer.save_checkpoint(ckpt)
+    legacy = torch.load(ckpt, weights_only=True)
+    for key in ("decoder_kernel", "kernel", "compute_dtype", "batch_sub_models"):
+        legacy["hyper_parameters"].pop(key, None)
+    torch.save(legacy, ckpt)
+    loaded = load_checkpoint(ckpt)
+    assert loaded.hparams.compute_dtype == "float32"
+    assert loaded.hparams.get("decoder_kernel", loaded.hparams.get("kernel")) == "modules"
+    model.eval()
+    with torch.no_grad():
+        assert torch.equal(_loss(model, batch), _loss(loaded, batch))
+
+
+def test_fused_path_keeps_tensors_on_the_input_device(table_lift_train: Path) -> None:
+    """No hard-coded device or CPU-only dtype: the fused path runs on the meta device."""
+    dm, batch = _batch(table_lift_train, V.GruGruMulti)
+    model = _model(V.GruGruMulti, dm).to("meta")
+    meta = {
+        "states": batch["states"].to("meta"),
+        "windows": [w.to("meta") for w in batch["windows"]],
+    }
+    loss = model.objective(meta, sample=True)["loss"]
+    assert loss.device.type == "meta" and loss.dtype == torch.float32
+    loss.backward()
+    assert all(p.grad is not None and p.grad.device.type == "meta" for p in model.parameters())
