@@ -3,7 +3,7 @@
 For each variant config (``conf/<task>/<variant>.yaml``, Table 1 sizes) it builds two models of
 the same weights: the **reference** path (``decoder_kernel: modules``, ``compute_dtype:
 float32``, Multi sub-models one after another; the planner's ``kernel: modules``) and the
-**new** path (the classes' defaults, or ``--new KEY=VALUE`` overrides). On the same data, batch
+**new** path (the config as shipped, or with ``--new KEY=VALUE`` overrides). On the same data, batch
 size and threads, it runs Lightning ``fit`` for a few batches per path, the two paths interleaved
 ``--repeats`` times so that load from other processes hits both alike, and reports medians:
 
@@ -159,7 +159,8 @@ def bench_variant(
     for repeat in range(repeats):
         for path in ("old", "new"):
             L.seed_everything(repeat, verbose=False)
-            model = cls(data=dm.spec_dict, **init, **(reference if path == "old" else new))
+            options = {**init, **(reference if path == "old" else new)}
+            model = cls(data=dm.spec_dict, **options)
             if repeat == 0:
                 losses[path] = _loss(model, batch)  # same seed: the same weights in both paths
             rates[path]["train"].append(_train_rate(model, dm, batches, clip))
@@ -186,7 +187,7 @@ def main() -> None:
         nargs="*",
         default=[],
         metavar="KEY=VALUE",
-        help="model options of the new path (default: the classes' defaults)",
+        help="model options of the new path (default: the config as shipped)",
     )
     args = parser.parse_args()
     new = _parse_overrides(args.new)
@@ -195,7 +196,7 @@ def main() -> None:
     print(
         f"# {args.task}, batch {args.batch_size}, {args.batches} timed batches x {args.repeats} "
         f"interleaved runs per path (median), {args.threads} thread(s), {os.cpu_count()} CPUs; "
-        f"new path: {new or 'class defaults'}; load average {load[0]:.1f} / {load[1]:.1f}"
+        f"new path: {new or 'config as shipped'}; load average {load[0]:.1f} / {load[1]:.1f}"
     )
     print(
         "| variant | params | train old | train new | x | val old | val new | x "

@@ -16,6 +16,9 @@ model:
     # Fixes of the original's flaws (design §5); the original's setting is in brackets.
     softmax_before_loss: false   # [true: cross-entropy on softmax outputs]
     first_state_only: false      # [true: only the first state read]
+    # Training path (BENCHMARKS.md, "Training"); the reference path in brackets.
+    kernel: fused                # [modules: the nn.Module calls]
+    compute_dtype: bfloat16      # [float32]
     fc_activation: relu          # [none]
 data:
   train_path: data/peg_in_hole/train.h5

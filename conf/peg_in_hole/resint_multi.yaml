@@ -17,6 +17,12 @@ model:
     log_variance_as_std: false   # [true]
     fc_activation: relu          # [none]
     encoder_step_weight: 1.0     # [0.0: next-input head untrained under teacher forcing]
+    # Training path (BENCHMARKS.md, "Training"); the reference path in brackets.
+    decoder_kernel: fused        # [modules: the nn.Module calls, per tick]
+    compute_dtype: bfloat16      # [float32]
+    batch_sub_models: true       # [false: the sub-models one after another]
+    decoder_input: fc_output     # the FC stack's output is the next decoder input
+                                 # [paper: gru_output, the stack a read-out]
 data:
   train_path: data/peg_in_hole/train.h5
   test_path: data/peg_in_hole/test.h5

@@ -18,6 +18,11 @@ model:
     fc_activation: relu          # [none]
     fc_init: kaiming             # [torch: with relu, 18/19 layers at that init do not train]
     encoder_step_weight: 1.0     # [0.0: next-input head untrained under teacher forcing]
+    # Training path (BENCHMARKS.md, "Training"); the reference path in brackets.
+    decoder_kernel: fused        # [modules: the nn.Module calls, per tick]
+    compute_dtype: bfloat16      # [float32]
+    decoder_input: fc_output     # the FC stack's output is the next decoder input
+                                 # [paper: gru_output, the stack a read-out]
 data:
   train_path: data/table_lift/train.h5
   test_path: data/table_lift/test.h5

@@ -227,3 +227,22 @@ def test_fused_path_keeps_tensors_on_the_input_device(table_lift_train: Path) ->
     assert loss.device.type == "meta" and loss.dtype == torch.float32
     loss.backward()
     assert all(p.grad is not None and p.grad.device.type == "meta" for p in model.parameters())
+
+
+@pytest.mark.parametrize(
+    "cls", [V.GruGru, V.ResInt, V.ODE, V.ResIntMulti], ids=lambda c: c.__name__
+)
+def test_free_running_rollout_and_training_match_the_reference(
+    table_lift_train: Path, cls: type
+) -> None:
+    """The free-running encoder (rollout; ``teacher_forcing: false`` in training) too."""
+    dm, batch = _batch(table_lift_train, cls)
+    observed = batch["states"][:, : dm.spec.observed]
+    models = [_model(cls, dm, teacher_forcing=False, **o) for o in (REFERENCE, FUSED32, BF16)]
+    with torch.no_grad():
+        reference, fused32, bf16 = (m.rollout(observed) for m in models)
+    torch.testing.assert_close(fused32, reference, rtol=1e-4, atol=1e-5)
+    scale = reference.abs().max()
+    assert (bf16 - reference).abs().max() / scale < 5e-2
+    losses = [_loss(m, batch) for m in models[:2]]
+    torch.testing.assert_close(losses[1], losses[0], rtol=FLOAT32_RTOL, atol=0)

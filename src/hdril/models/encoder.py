@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from hdril.models.fc import Activation, FcInit, mlp
-from hdril.models.fused import StackedLinear, encode_gru, stacked_stack
+from hdril.models.fused import StackedLinear, encode_gru, gru_cell, stacked_gru, stacked_stack
 from hdril.models.graph import FeatureGraphAttention
 
 
@@ -147,3 +147,30 @@ class RecurrentEncoder(nn.Module):
             EncoderOutput(stats=s, next_states=n[:, : length - 1])
             for s, n, length in zip(stats.unbind(0), next_all.unbind(0), lengths)
         ]
+
+    def fused_free_running(self, observed: Tensor, steps: int, dtype: torch.dtype) -> EncoderOutput:
+        """``forward(observed, None, steps)`` (free-running) through ``hdril.models.fused``.
+
+        One GRU layer only (``fusable_free_running``): each tick feeds the top layer's output
+        back through the ``next_state`` head.
+        """
+        ((ih, hh),) = stacked_gru([self.gru], dtype)
+        head = StackedLinear.of([self.next_state], dtype)
+        out = encode_gru([self.gru], self._embed(observed).unsqueeze(0), dtype)  # (1, B, k, H)
+        b, k = observed.shape[:2]
+        preds = [head(out.reshape(1, b * k, -1)).float().reshape(b, k, -1)]
+        h = out[:, :, -1]
+        for _ in range(steps):
+            x_next = head(h).float()
+            h = gru_cell(self._embed(x_next), h, ih, hh)
+            preds.append(head(h).float().transpose(0, 1))
+        next_states = torch.cat(preds, dim=1)[:, :-1]
+        final = h.squeeze(0)
+        if self.residual_indices:
+            final = torch.cat([final, observed[:, -1, self.residual_indices]], dim=-1)
+        stats = stacked_stack([self.fc], dtype)(final.unsqueeze(0)).float().squeeze(0)
+        return EncoderOutput(stats=stats, next_states=next_states)
+
+    @property
+    def fusable_free_running(self) -> bool:
+        return self.fusable and self.gru.num_layers == 1

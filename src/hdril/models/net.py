@@ -134,10 +134,14 @@ class DynamicsNet(nn.Module):
                 (enc, net.latent(enc.stats, sample=sample, generator=generator))
                 for net, enc in zip(nets, encoded)
             ]
-        return [
-            net.encode(o, t, s, teacher_forcing, sample, generator)
-            for net, o, t, s in zip(nets, observed, target, steps)
-        ]
+        out = []
+        for net, x, o, t, s in zip(nets, inputs, observed, target, steps):
+            if x is None and net.encoder.fusable_free_running:
+                enc = net.encoder.fused_free_running(o, s, dtype)
+                out.append((enc, net.latent(enc.stats, sample=sample, generator=generator)))
+            else:
+                out.append(net.encode(o, t, s, teacher_forcing, sample, generator))
+        return out
 
     def encode(
         self,
