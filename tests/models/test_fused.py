@@ -246,3 +246,20 @@ def test_free_running_rollout_and_training_match_the_reference(
     assert (bf16 - reference).abs().max() / scale < 5e-2
     losses = [_loss(m, batch) for m in models[:2]]
     torch.testing.assert_close(losses[1], losses[0], rtol=FLOAT32_RTOL, atol=0)
+
+
+@pytest.mark.parametrize(
+    "solver",
+    [
+        {"ode_solver": "rk4", "ode_step_size": 0.3},  # grid points between ticks: interpolation
+        {"ode_solver": "euler", "ode_step_size": 1.0},
+        {"ode_solver": "midpoint", "ode_step_size": 0.5},
+        {"ode_solver": "bosh3", "ode_rtol": 1e-2, "ode_atol": 1e-3},  # adaptive: torchdiffeq
+    ],
+    ids=lambda s: s["ode_solver"],
+)
+def test_fused_ode_solvers_match_torchdiffeq(table_lift_train: Path, solver: dict) -> None:
+    dm, batch = _batch(table_lift_train, V.ODE)
+    reference = _loss(_model(V.ODE, dm, **solver, **REFERENCE), batch)
+    fused = _loss(_model(V.ODE, dm, **solver, **FUSED32), batch)
+    torch.testing.assert_close(fused, reference, rtol=FLOAT32_RTOL, atol=0)

@@ -8,7 +8,9 @@ adaptive ones ``rtol``/``atol``.
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Callable
+from itertools import pairwise
+from typing import Any, Literal
 
 import torch
 from torch import Tensor, nn
@@ -23,6 +25,57 @@ Solver = Literal[
     "euler", "midpoint", "rk4", "explicit_adams", "implicit_adams",
     "dopri5", "dopri8", "bosh3", "fehlberg2", "adaptive_heun",
 ]  # fmt: skip
+
+
+def _euler(f: Field, t0: float, dt: float, y0: Tensor) -> Tensor:
+    return dt * f(t0, y0)
+
+
+def _midpoint(f: Field, t0: float, dt: float, y0: Tensor) -> Tensor:
+    half = 0.5 * dt
+    return dt * f(t0 + half, y0 + f(t0, y0) * half)
+
+
+def _rk4(f: Field, t0: float, dt: float, y0: Tensor) -> Tensor:
+    """torchdiffeq's ``rk4``: the 3/8-rule variant of the classical fourth-order step."""
+    k1 = f(t0, y0)
+    k2 = f(t0 + dt / 3, y0 + dt * k1 / 3)
+    k3 = f(t0 + dt * 2 / 3, y0 + dt * (k2 - k1 / 3))
+    k4 = f(t0 + dt, y0 + dt * (k1 - k2 + k3))
+    return (k1 + 3 * (k2 + k3) + k4) * dt * 0.125
+
+
+Field = Callable[[Any, Tensor], Tensor]
+_FIXED_STEPS: dict[str, Callable[[Field, float, float, Tensor], Tensor]] = {
+    "euler": _euler,
+    "midpoint": _midpoint,
+    "rk4": _rk4,
+}
+
+
+def _fixed_grid(f: Field, y0: Tensor, steps: int, step_size: float, solver: str) -> Tensor:
+    """States (B, steps, H) at ticks 1..steps, as torchdiffeq's fixed-grid solvers give them
+    (the same grid, steps and linear interpolation between grid points), collected into a list
+    instead of written into a preallocated tensor, whose backward copies it at every tick."""
+    step = _FIXED_STEPS[solver]
+    n = int(torch.ceil(torch.tensor(steps / step_size + 1)).item())
+    grid = [k * step_size for k in range(n)]
+    grid[-1] = float(steps)
+    out: list[Tensor] = []
+    y = y0
+    tick = 1
+    for t0, t1 in pairwise(grid):
+        y1 = y + step(f, t0, t1 - t0, y)
+        while tick <= steps and t1 >= tick:
+            if tick == t0:
+                out.append(y)
+            elif tick == t1:
+                out.append(y1)
+            else:
+                out.append(y + (tick - t0) / (t1 - t0) * (y1 - y))
+            tick += 1
+        y = y1
+    return torch.stack(out, dim=1)
 
 
 class VectorField(nn.Module):
@@ -81,17 +134,21 @@ class ODEDecoder(nn.Module):
         field's weight gradients taken once over all solver evaluations; the ODE state and the
         returned states (B, steps, F) are float32."""
         z = z.float()
+        field = fused_field(self.field.net, dtype)
         t = torch.arange(steps + 1, dtype=z.dtype, device=z.device)
-        h = odeint(
-            fused_field(self.field.net, dtype),
-            z,
-            t,
-            method=self.solver,
-            options=self.options,
-            rtol=self.rtol,
-            atol=self.atol,
-        )
-        states = h[1:].transpose(0, 1)  # (B, steps, H)
+        if self.solver in _FIXED_STEPS and self.options is not None:
+            states = _fixed_grid(field, z, steps, self.options["step_size"], self.solver)
+        else:
+            h = odeint(
+                field,
+                z,
+                t,
+                method=self.solver,
+                options=self.options,
+                rtol=self.rtol,
+                atol=self.atol,
+            )
+            states = h[1:].transpose(0, 1)  # (B, steps, H)
         b = states.shape[0]
         out = stacked_stack([self.fc], dtype)(states.reshape(1, b * steps, -1))
         return out.float().reshape(b, steps, -1)
