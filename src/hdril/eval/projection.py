@@ -134,7 +134,9 @@ class Projector:
             net = model.nets[0]
             steps = spec.num_ticks - k
         sample = self.samples > 1
-        out = net(seed, None, steps, False, sample, generator=self.generator).pred
+        out = model.run_net(
+            net, seed, None, steps, teacher_forcing=False, sample=sample, generator=self.generator
+        ).pred  # the model's own decoder path and compute dtype, as in its rollout
         states = model.denormalize(out).double().numpy()
         std = states.std(axis=0) if sample else np.zeros_like(states[0])
         return Segment(primitive, states.mean(axis=0), std)

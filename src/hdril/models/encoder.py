@@ -134,7 +134,7 @@ class RecurrentEncoder(nn.Module):
             embedded.append(F.pad(e, (0, 0, 0, longest - e.shape[1])))
         out = encode_gru([e.gru for e in encoders], torch.stack(embedded), dtype)  # (G, B, S, H)
         g, b = out.shape[:2]
-        heads = StackedLinear.of([e.next_state for e in encoders], dtype)
+        heads = StackedLinear.of([e.next_state for e in encoders], torch.float32)
         next_all = heads(out.reshape(g, b * longest, -1)).float().reshape(g, b, longest, -1)
         finals = []
         for k, (encoder, x, seq) in enumerate(zip(encoders, inputs, out.unbind(0))):
@@ -155,7 +155,7 @@ class RecurrentEncoder(nn.Module):
         back through the ``next_state`` head.
         """
         ((ih, hh),) = stacked_gru([self.gru], dtype)
-        head = StackedLinear.of([self.next_state], dtype)
+        head = StackedLinear.of([self.next_state], torch.float32)
         out = encode_gru([self.gru], self._embed(observed).unsqueeze(0), dtype)  # (1, B, k, H)
         b, k = observed.shape[:2]
         preds = [head(out.reshape(1, b * k, -1)).float().reshape(b, k, -1)]

@@ -13,8 +13,10 @@ for single models) and run them as one batched computation: weights stacked to (
 activations (G, B, features), every matmul a ``bmm``.
 
 Numerics: with ``float32`` the result equals the module path up to summation order. With
-``bfloat16`` only the matmuls run in bfloat16; the GRU gates, the recurrent state, the ODE state
-and everything after the decoder (loss, KL, normalisation, metrics) stay float32.
+``bfloat16`` only the matmuls run in bfloat16, and not the last layer of an FC stack (the
+predicted state, the latent statistics, the encoder's next-state head), so outputs are not
+rounded to bfloat16; the GRU gates, the recurrent state, the ODE state and everything after the
+decoder (loss, KL, normalisation, metrics) stay float32.
 """
 
 from __future__ import annotations
@@ -178,13 +180,21 @@ def _flatten(module: nn.Module) -> list[nn.Module]:
     return [module]
 
 
-def stacked_stack(stacks: Sequence[nn.Module], dtype: torch.dtype) -> Callable[[Tensor], Tensor]:
-    """G same-shaped FC stacks (Sequentials of Linear and parameter-free activations) as one."""
+def stacked_stack(
+    stacks: Sequence[nn.Module], dtype: torch.dtype, float32_output: bool = True
+) -> Callable[[Tensor], Tensor]:
+    """G same-shaped FC stacks (Sequentials of Linear and parameter-free activations) as one.
+
+    ``float32_output``: the last Linear layer runs in float32, so a predicted state or latent
+    statistic is not rounded to bfloat16's 8 mantissa bits (a narrow layer: cheap).
+    """
     columns = list(zip(*(_flatten(s) for s in stacks)))
+    last = max(i for i, column in enumerate(columns) if isinstance(column[0], nn.Linear))
     steps: list[Callable[[Tensor], Tensor]] = []
-    for column in columns:
+    for i, column in enumerate(columns):
         if isinstance(column[0], nn.Linear):
-            steps.append(StackedLinear.of(column, dtype))  # type: ignore[arg-type]
+            layer_dtype = torch.float32 if float32_output and i == last else dtype
+            steps.append(StackedLinear.of(column, layer_dtype))  # type: ignore[arg-type]
         elif any(True for _ in column[0].parameters()):
             raise ValueError(f"fused FC stacks take Linear layers and activations, not {column[0]}")
         else:
@@ -235,7 +245,7 @@ def decode_gru(
 def fused_field(field: nn.Module, dtype: torch.dtype) -> Callable[[Tensor, Tensor], Tensor]:
     """An ODE vector field ``f(t, h)`` (a Sequential of Linear and activations) with weights
     cast once; the state ``h`` (B, H) stays float32."""
-    run = stacked_stack([field], dtype)
+    run = stacked_stack([field], dtype, float32_output=False)  # inside the solver loop
 
     def f(t: Tensor, h: Tensor) -> Tensor:
         return run(h.unsqueeze(0)).float().squeeze(0)
