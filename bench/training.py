@@ -151,6 +151,7 @@ def bench_variant(
     clip = (config.get("trainer") or {}).get("gradient_clip_val")
     dm = DemoDataModule(data, windows=windows, batch_size=batch_size, val_fraction=0.1)
     dm.setup("fit")
+    L.seed_everything(0, verbose=False)  # the shuffled loader's first batch: the same every run
     batch = next(iter(dm.train_dataloader()))
     rates: dict[str, dict[str, list[float]]] = {
         path: {"train": [], "val": []} for path in ("old", "new")
