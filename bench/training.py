@@ -10,7 +10,8 @@ size and threads, it runs Lightning ``fit`` for a few batches per path, the two 
 * train demos/s (a demo is one sequence, or one demo's set of per-primitive windows for Multi;
   the first batch of each fit pays for warm-up and is not timed);
 * validation demos/s: the free-running rollout without gradients (planner: its boundary
-  decisions), as ``hdril evaluate`` and the validation metric use it;
+  decisions), as ``hdril evaluate`` and the validation metric use it, median of 3 after a
+  warm-up;
 * the loss of both paths on one fixed batch with the same weights and no sampling, and their
   relative difference.
 
@@ -119,11 +120,13 @@ def _validation_rate(model: L.LightningModule, states: torch.Tensor, observed: i
             model.rollout(states[:, :observed])
 
     run()  # warm-up
-    t0 = time.perf_counter()
-    run()
-    rate = states.shape[0] / (time.perf_counter() - t0)
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        run()
+        times.append(time.perf_counter() - t0)
     model.train()
-    return rate
+    return states.shape[0] / statistics.median(times)
 
 
 @torch.no_grad()
