@@ -23,7 +23,7 @@ The original's flaws, each a named option defaulting to the fix:
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import torch
 import torch.nn.functional as F
@@ -32,6 +32,17 @@ from torch import Tensor, nn
 from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.models.fc import Activation, mlp
+from hdril.models.fused import (
+    COMPUTE_DTYPES,
+    DECODER_KERNELS,
+    ComputeDtype,
+    DecoderKernel,
+    encode_gru,
+    gru_cell,
+    stacked_gru,
+    stacked_stack,
+    torch_dtype,
+)
 from hdril.models.spec_module import SpecModule
 
 DONE = "done"
@@ -80,6 +91,11 @@ class Planner(SpecModule):
         gat_skip: also feed the raw state to the GRU next to the attention output.
         softmax_before_loss: the original's flaw (see module docstring).
         first_state_only: the original's flaw (see module docstring).
+        kernel: ``fused`` runs the network through ``hdril.models.fused`` (weights cast once per
+            forward, the encoder GRU's weight gradients once per window); ``modules`` through
+            its ``nn.Module`` calls, the reference. The same function either way.
+        compute_dtype: dtype of the fused kernel's matmuls (``bfloat16``: float32 master
+            weights, GRU state, logits and loss). Needs ``kernel: fused``.
     """
 
     def __init__(
@@ -102,8 +118,20 @@ class Planner(SpecModule):
         gat_skip: bool = False,
         softmax_before_loss: bool = False,
         first_state_only: bool = False,
+        kernel: DecoderKernel = "fused",
+        compute_dtype: ComputeDtype = "bfloat16",
     ) -> None:
         super().__init__()
+        if kernel not in DECODER_KERNELS or compute_dtype not in COMPUTE_DTYPES:
+            raise HdrilError(
+                f"Planner: kernel must be one of {list(DECODER_KERNELS)} and compute_dtype one of "
+                f"{list(COMPUTE_DTYPES)}, got {kernel!r}, {compute_dtype!r}"
+            )
+        if kernel == "modules" and compute_dtype != "float32":
+            raise HdrilError(
+                f"Planner: compute_dtype {compute_dtype!r} needs kernel: fused "
+                "(the module path runs in float32)"
+            )
         self.setup_data(data)
         self.check_options(locals())
         if history is not None and history < 1:
@@ -133,10 +161,29 @@ class Planner(SpecModule):
         if self.hparams.first_state_only:
             window = window[:, :1]
         x = self.graph(window) if self.graph is not None else window
+        if self.hparams.get("kernel", "modules") == "fused":
+            return self._fused(x, window[:, -1], torch_dtype(self.hparams.compute_dtype))
         _, h = self.encoder_gru(x)
         latent = self.encoder_fc(h[-1])
         out, _ = self.decoder_gru(window[:, -1:], latent.unsqueeze(0))
         return self.decoder_fc(out[:, 0])
+
+    def _fused(self, x: Tensor, last: Tensor, dtype: torch.dtype) -> Tensor:
+        """``forward``'s network through ``hdril.models.fused``; float32 logits."""
+        out = encode_gru([self.encoder_gru], x.unsqueeze(0), dtype)  # (1, B, H, hidden)
+        latent = stacked_stack([self.encoder_fc], dtype)(out[:, :, -1]).float()
+        ((ih, hh),) = stacked_gru([self.decoder_gru], dtype)
+        h = gru_cell(last.unsqueeze(0), latent, ih, hh)
+        return stacked_stack([self.decoder_fc], dtype)(h).float().squeeze(0)
+
+    # Checkpoints from before these options were written with the module path in float32.
+    LEGACY_HPARAMS: ClassVar[dict[str, Any]] = {"kernel": "modules", "compute_dtype": "float32"}
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        saved = checkpoint.get("hyper_parameters") or {}
+        for key, legacy in self.LEGACY_HPARAMS.items():
+            if key not in saved:
+                self.hparams[key] = legacy
 
     @torch.no_grad()
     def predict_next(self, trajectory: Tensor, end: int) -> Tensor:
