@@ -119,9 +119,12 @@ class DynamicsModel(CheckpointClassMixin, L.LightningModule):
         compute_dtype: dtype of the fused decoder's matmuls, in training and evaluation;
             ``bfloat16`` keeps float32 master weights and gradients, and the recurrent state,
             loss, KL, normalisation and metrics in float32. Needs ``decoder_kernel: fused``.
-        batch_sub_models: Multi models only: the per-primitive decoders run as one batched
-            computation (stacked weights; shorter primitives padded, their padding left out of
-            the loss) instead of one after another. Needs ``decoder_kernel: fused``.
+        batch_sub_models: Multi models only: in the training and validation objective the
+            per-primitive encoders and decoders run as one batched computation (stacked
+            weights; shorter windows padded, the padding left out of the loss) instead of one
+            after another. On the fused kernel only: with ``decoder_kernel: modules`` the
+            sub-models run one after another whatever this says. Prediction (``rollout``)
+            chains the sub-models, so it never batches them.
     """
 
     variant: ClassVar[str] = "dynamics"
