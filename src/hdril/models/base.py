@@ -45,14 +45,15 @@ from hdril.models.fused import (
 )
 from hdril.models.graph import FeatureGraphAttention
 from hdril.models.latent import GaussianLatent
-from hdril.models.metrics import GroupedError, tick_error_cm
+from hdril.models.metrics import tick_error_cm
 from hdril.models.net import DynamicsNet, EncoderReads, NetOutput, Output
 from hdril.models.spec_module import SpecModule, allowed, require, spoken
+from hdril.models.trajectory_metrics import TrajectoryMetrics, error_metrics
 
 LrSchedule = Literal["constant", "plateau", "cosine"]
 
 
-class DynamicsModel(SpecModule):
+class DynamicsModel(TrajectoryMetrics, SpecModule):
     """Base of every dynamics model. Not a variant itself: configs pick a subclass.
 
     Args:
@@ -210,16 +211,7 @@ class DynamicsModel(SpecModule):
         self.nets = nn.ModuleList(
             [self.build_net() for _ in range(self.spec.num_primitives if self.per_primitive else 1)]
         )
-        self.metrics = nn.ModuleDict(
-            {
-                f"{stage}_{kind}": GroupedError(n)
-                for stage in ("val", "test")
-                for kind, n in (
-                    ("primitive", self.spec.num_primitives),
-                    ("phase", len(self.spec.phase_names)),
-                )
-            }
-        )
+        self.metrics = error_metrics(self.spec)
 
     # -- building --------------------------------------------------------------------------
     def build_graph(self) -> FeatureGraphAttention | None:
@@ -278,12 +270,6 @@ class DynamicsModel(SpecModule):
         "compute_dtype": "float32",
         "batch_sub_models": False,
     }
-
-    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        saved = checkpoint.get("hyper_parameters") or {}
-        for key, legacy in self.LEGACY_HPARAMS.items():
-            if key not in saved:
-                self.hparams[key] = legacy
 
     def _kernel(self) -> tuple[DecoderKernel, torch.dtype]:
         hp = self.hparams
@@ -431,40 +417,6 @@ class DynamicsModel(SpecModule):
         errors = tick_error_cm(pred, target, self.position_indices)
         self.metrics[f"{stage}_primitive"].update(errors, batch["primitive"][:, k:])
         self.metrics[f"{stage}_phase"].update(errors, batch["phase"][:, k:])
-
-    def _log_errors(self, stage: str) -> None:
-        for kind, names in (
-            ("primitive", self.spec.primitive_names),
-            ("phase", self.spec.phase_names),
-        ):
-            metric = self.metrics[f"{stage}_{kind}"]
-            mean, std = metric.compute()
-            prefix = f"{stage}/err_cm" if kind == "primitive" else f"{stage}/err_cm_phase"
-            values = {f"{prefix}/{n}": mean[i].float() for i, n in enumerate(names)}
-            values |= {f"{prefix}_std/{n}": std[i].float() for i, n in enumerate(names)}
-            if kind == "primitive":
-                values[f"{stage}/err_cm/all"] = mean[-1].float()
-                values[f"{stage}/err_cm_std/all"] = std[-1].float()
-            self.log_dict(values)
-            metric.reset()
-
-    def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
-        self._evaluate(batch, "val")
-
-    def on_validation_epoch_end(self) -> None:
-        self._log_errors("val")
-
-    def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
-        self._evaluate(batch, "test")
-
-    def on_test_epoch_end(self) -> None:
-        self._log_errors("test")
-
-    def predict_step(self, batch: dict[str, Any], batch_idx: int) -> dict[str, Tensor]:
-        states = batch["states"]
-        k = self.spec.observed
-        pred = self.rollout(states[:, :k])
-        return {"index": batch["index"], "states": torch.cat([states[:, :k], pred], dim=1)}
 
     # -- optimisation ----------------------------------------------------------------------
     def param_groups(self) -> tuple[list[nn.Parameter], list[nn.Parameter]]:

@@ -40,7 +40,8 @@ from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.models import catalog
 from hdril.models.loading import CheckpointClassMixin
-from hdril.models.metrics import GroupedError, tick_error_cm
+from hdril.models.metrics import tick_error_cm
+from hdril.models.trajectory_metrics import TrajectoryMetrics, error_metrics
 
 # The baselines of every comparison (their Multi versions add "_multi"), in table order.
 BASELINES: tuple[str, ...] = catalog.BASELINE_ROWS
@@ -276,7 +277,7 @@ class RidgeWindow(WindowPredictor):
 
 
 # -- the LightningModules ------------------------------------------------------------------------
-class TrajectoryBaseline(CheckpointClassMixin, L.LightningModule):
+class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningModule):
     """Base of the closed-form baselines. Not a variant itself: configs pick a subclass.
 
     Args:
@@ -312,16 +313,7 @@ class TrajectoryBaseline(CheckpointClassMixin, L.LightningModule):
         self.register_buffer("norm_std", std.float())
         self.position_indices = self.spec.position_indices()
         self.nets = nn.ModuleList([self.build_window(m, f) for m in self.window_steps()])
-        self.metrics = nn.ModuleDict(
-            {
-                f"{stage}_{kind}": GroupedError(n)
-                for stage in ("val", "test")
-                for kind, n in (
-                    ("primitive", self.spec.num_primitives),
-                    ("phase", len(self.spec.phase_names)),
-                )
-            }
-        )
+        self.metrics = error_metrics(self.spec)
 
     def build_window(self, steps: int, features: int) -> WindowPredictor:
         raise NotImplementedError
@@ -432,40 +424,6 @@ class TrajectoryBaseline(CheckpointClassMixin, L.LightningModule):
         errors = tick_error_cm(pred, target, self.position_indices)
         self.metrics[f"{stage}_primitive"].update(errors, batch["primitive"][:, k:])
         self.metrics[f"{stage}_phase"].update(errors, batch["phase"][:, k:])
-
-    def _log_errors(self, stage: str) -> None:
-        for kind, names in (
-            ("primitive", self.spec.primitive_names),
-            ("phase", self.spec.phase_names),
-        ):
-            metric = self.metrics[f"{stage}_{kind}"]
-            mean, std = metric.compute()
-            prefix = f"{stage}/err_cm" if kind == "primitive" else f"{stage}/err_cm_phase"
-            values = {f"{prefix}/{n}": mean[i].float() for i, n in enumerate(names)}
-            values |= {f"{prefix}_std/{n}": std[i].float() for i, n in enumerate(names)}
-            if kind == "primitive":
-                values[f"{stage}/err_cm/all"] = mean[-1].float()
-                values[f"{stage}/err_cm_std/all"] = std[-1].float()
-            self.log_dict(values)
-            metric.reset()
-
-    def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
-        self._evaluate(batch, "val")
-
-    def on_validation_epoch_end(self) -> None:
-        self._log_errors("val")
-
-    def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
-        self._evaluate(batch, "test")
-
-    def on_test_epoch_end(self) -> None:
-        self._log_errors("test")
-
-    def predict_step(self, batch: dict[str, Any], batch_idx: int) -> dict[str, Tensor]:
-        states = batch["states"]
-        k = self.spec.observed
-        pred = self.rollout(states[:, :k])
-        return {"index": batch["index"], "states": torch.cat([states[:, :k], pred], dim=1)}
 
 
 def _collect(loader: Any) -> tuple[np.ndarray | None, np.ndarray]:

@@ -179,12 +179,6 @@ class Planner(SpecModule):
     # Checkpoints from before these options were written with the module path in float32.
     LEGACY_HPARAMS: ClassVar[dict[str, Any]] = {"kernel": "modules", "compute_dtype": "float32"}
 
-    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        saved = checkpoint.get("hyper_parameters") or {}
-        for key, legacy in self.LEGACY_HPARAMS.items():
-            if key not in saved:
-                self.hparams[key] = legacy
-
     @torch.no_grad()
     def predict_next(self, trajectory: Tensor, end: int) -> Tensor:
         """Probabilities (B, P + 1) of what follows tick ``end`` of raw ``trajectory`` (B, T, F)."""

@@ -126,6 +126,16 @@ class SpecModule(CheckpointClassMixin, L.LightningModule):
         with _loading():
             return super().load_from_checkpoint(*args, **kwargs)
 
+    # Options added after checkpoints were already written, with the value those checkpoints
+    # were trained with: a checkpoint that lacks one loads with that value, not the new default.
+    LEGACY_HPARAMS: ClassVar[dict[str, Any]] = {}
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        saved = checkpoint.get("hyper_parameters") or {}
+        for key, legacy in self.LEGACY_HPARAMS.items():
+            if key not in saved:
+                self.hparams[key] = legacy
+
     # -- checks ----------------------------------------------------------------------------
     def check_options(self, values: Mapping[str, Any]) -> None:
         """Check the options in ``values`` (an ``__init__``'s locals) that this base knows:
