@@ -396,6 +396,13 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
         return torch.optim.SGD([self.step_marker], lr=0.0)
 
     # -- prediction ------------------------------------------------------------------------
+    def run_net(
+        self, net: nn.Module, observed: Tensor, target: Tensor | None, steps: int, **kw: Any
+    ) -> BaselineOutput:
+        """One window's prediction, called as the projection calls a dynamics model's (latent
+        sampling and compute options mean nothing to a closed-form fit and are ignored)."""
+        return net(observed, target, steps)
+
     @torch.no_grad()
     def rollout(self, observed: Tensor) -> Tensor:
         """Prediction of the rest of the demo from raw ``observed`` (B, k, F), raw states out.
