@@ -50,6 +50,17 @@ def test_logger_files_combine_and_write_into_the_run(
     assert not (Path.cwd() / "lightning_logs").exists()
 
 
+def test_the_wandb_logger_file_builds_a_run_in_the_run_directory(
+    table_lift_train: Path, table_lift_test: Path, tmp_path: Path, monkeypatch
+) -> None:
+    pytest.importorskip("wandb")
+    monkeypatch.setenv("WANDB_MODE", "disabled")
+    args = _args(CONFIG, table_lift_train, table_lift_test, tmp_path / "runs")
+    logger = ["-c", str(ROOT / "conf/logger/wandb.yaml")]
+    assert hdril(["fit", *args, *ONE_EPOCH, *logger]) == 0
+    assert (tmp_path / "runs/table_lift/gru_gru/seed0/checkpoints/best.ckpt").is_file()
+
+
 def test_nan_training_data_is_refused_before_training(
     table_lift_train: Path, table_lift_test: Path, tmp_path: Path, capsys
 ) -> None:

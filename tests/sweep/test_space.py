@@ -157,3 +157,28 @@ def test_values_round_trip_through_the_command_line() -> None:
     }
     with pytest.raises(HdrilError, match="KEY=VALUE"):
         parse_assignments(["trainer.max_epochs"])
+
+
+@pytest.mark.parametrize(
+    ("metric", "ok"),
+    [
+        ("val/err_cm/all", True),
+        ("val/loss", True),
+        ("val/accuracy", True),
+        ("val/err_cm_phase/phase_1", True),
+        ("val/err_cm_al", False),
+        ("val/eror_cm/all", False),
+        ("valid/loss", False),
+    ],
+)
+def test_a_metric_hdril_models_never_log_is_refused_up_front(
+    tmp_path: Path, metric: str, ok: bool
+) -> None:
+    base = Path(__file__).resolve().parents[2] / "conf/table_lift/gru_gru.yaml"
+    path = tmp_path / "space.yaml"
+    path.write_text(yaml.safe_dump(_space(metric=metric, base=str(base))))
+    if ok:
+        assert load_space(path).metric == metric
+    else:
+        with pytest.raises(HdrilError, match="is not one hdril's models log"):
+            load_space(path)

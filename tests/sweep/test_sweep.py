@@ -186,10 +186,12 @@ def test_two_workers_share_one_study(write_space: Callable[..., Path], tmp_path:
 def test_errors_that_would_repeat_every_trial_stop_the_sweep(
     write_space: Callable[..., Path], tmp_path: Path
 ) -> None:
-    space = write_space(metric="val/nope")
+    # A name of the logged kind (a misspelt one is refused before any trial, see test_space)
+    # that this model does not log: only the first trial can tell.
+    space = write_space(metric="val/err_cm/nope")
     request = SweepRequest(str(space), trials=2, storage=str(tmp_path / "s.db"), study="e",
                            run_root=str(tmp_path))  # fmt: skip
-    with pytest.raises(HdrilError, match="'val/nope' was not logged"):
+    with pytest.raises(HdrilError, match="'val/err_cm/nope' was not logged"):
         run_sweep(request)
     # An earlier study's runs under the same name are never overwritten.
     (tmp_path / "sweeps/fresh/x").mkdir(parents=True)

@@ -300,11 +300,6 @@ def parse_space(data: Any, source: str) -> SearchSpace:
     metric = data.get("metric", "val/err_cm/all")
     if not isinstance(metric, str) or not metric:
         raise HdrilError(f"{source}: 'metric' must be a logged metric name such as val/loss")
-    if not LOGGED_METRIC.fullmatch(metric):
-        raise HdrilError(
-            f"{source}: metric {metric!r} is not one the models log; e.g. val/err_cm/all, "
-            "val/loss, val/err_cm/<primitive>, val/accuracy (planner)"
-        )
     direction = data.get("direction", "minimize")
     if direction not in ("minimize", "maximize"):
         raise HdrilError(f"{source}: 'direction' must be minimize or maximize, got {direction!r}")
@@ -374,7 +369,25 @@ def load_space(path: str | Path) -> SearchSpace:
             )
     if (base, tuple(trial_configs)) != (space.base, tuple(space.trial_configs)):
         space = replace(space, base=base, trial_configs=tuple(trial_configs))
+    _check_metric(space, path)
     return space
+
+
+def _check_metric(space: SearchSpace, path: Path) -> None:
+    """For hdril's own models, a metric they never log is refused before the first trial (it
+    would otherwise surface after the first validation epoch); other models are trusted."""
+    import yaml
+
+    try:
+        model = (yaml.safe_load(Path(space.base).read_text()) or {}).get("model") or {}
+    except (yaml.YAMLError, OSError, UnicodeDecodeError, AttributeError):
+        return  # the config check that follows names the problem
+    class_path = model.get("class_path", "") if isinstance(model, dict) else ""
+    if str(class_path).startswith("hdril.") and not LOGGED_METRIC.fullmatch(space.metric):
+        raise HdrilError(
+            f"{path}: metric {space.metric!r} is not one hdril's models log; e.g. "
+            "val/err_cm/all, val/loss, val/err_cm/<primitive>, val/accuracy (planner)"
+        )
 
 
 def parse_assignments(items: Sequence[str]) -> dict[str, Any]:

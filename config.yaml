@@ -1,0 +1,145 @@
+# lightning.pytorch==2.6.6
+seed_everything: 0
+trainer:
+  accelerator: auto
+  strategy: auto
+  devices: auto
+  num_nodes: 1
+  precision: null
+  logger:
+  - class_path: lightning.pytorch.loggers.WandbLogger
+    init_args:
+      name: null
+      save_dir: .
+      version: null
+      offline: false
+      dir: null
+      id: null
+      anonymous: null
+      project: hdril
+      log_model: false
+      experiment: null
+      prefix: ''
+      checkpoint_name: null
+      add_file_policy: mutable
+      entity: null
+      notes: null
+      tags: null
+      config: null
+      config_exclude_keys: null
+      config_include_keys: null
+      allow_val_change: null
+      group: null
+      job_type: null
+      mode: null
+      force: null
+      reinit: null
+      resume: null
+      resume_from: null
+      fork_from: null
+      save_code: null
+      tensorboard: null
+      sync_tensorboard: null
+      monitor_gym: null
+      settings: null
+  callbacks: null
+  fast_dev_run: false
+  max_epochs: 1
+  min_epochs: null
+  max_steps: -1
+  min_steps: null
+  max_time: null
+  limit_train_batches: 1.0
+  limit_val_batches: 1.0
+  limit_test_batches: null
+  limit_predict_batches: null
+  overfit_batches: 0.0
+  val_check_interval: null
+  check_val_every_n_epoch: 1
+  num_sanity_val_steps: null
+  log_every_n_steps: 10
+  enable_checkpointing: null
+  enable_progress_bar: false
+  enable_model_summary: false
+  accumulate_grad_batches: 1
+  gradient_clip_val: 1.0
+  gradient_clip_algorithm: null
+  deterministic: null
+  benchmark: null
+  inference_mode: true
+  use_distributed_sampler: true
+  profiler: null
+  detect_anomaly: false
+  barebones: false
+  plugins: null
+  sync_batchnorm: false
+  reload_dataloaders_every_n_epochs: 0
+  default_root_dir: null
+  enable_autolog_hparams: true
+  model_registry: null
+model:
+  class_path: hdril.models.variants.GruGru
+  init_args:
+    hidden_size: 8
+    gru_layers: 1
+    encoder_fc_layers: 2
+    decoder_fc_layers: 2
+    fc_activation: relu
+    fc_init: kaiming
+    encoder_lr: 0.0002
+    decoder_lr: 4.0e-05
+    weight_decay: 0.0
+    kl_weight: 0.001
+    log_variance_as_std: false
+    logvar_bound: 6.0
+    sample_at_eval: false
+    teacher_forcing: true
+    encoder_reads: window
+    encoder_step_weight: 1.0
+    gat_layers: 1
+    gat_heads: 1
+    gat_channels: 1
+    gat_node_embedding: 0
+    gat_skip: false
+    gat_on_state: false
+    output: absolute
+    latent_init_std: null
+    lr_schedule: constant
+    lr_factor: 0.5
+    lr_patience: 2
+    lr_min: 1.0e-06
+data:
+  train_path: /tmp/pytest-of-root/pytest-70/table_lift0/train.h5
+  test_path: /tmp/pytest-of-root/pytest-70/table_lift1/test.h5
+  windows: demo
+  observed: 1
+  val_fraction: 0.1
+  split_seed: 0
+  normalize: true
+  min_std: 0.01
+  batch_size: 4
+  num_workers: 0
+  max_demos: null
+  shuffle_seed: null
+run_root: /tmp/pytest-of-root/pytest-70/test_the_wandb_logger_file_bui0/runs
+run_name: null
+log_to:
+- csv
+checkpoint:
+  dirpath: null
+  filename: best
+  monitor: val/err_cm/all
+  verbose: false
+  save_last: true
+  save_top_k: 1
+  save_on_exception: false
+  save_weights_only: false
+  mode: min
+  auto_insert_metric_name: true
+  every_n_train_steps: null
+  train_time_interval: null
+  every_n_epochs: null
+  save_on_train_epoch_end: null
+  enable_version_counter: true
+ckpt_path: null
+weights_only: null
