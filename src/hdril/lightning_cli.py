@@ -335,7 +335,8 @@ class HdrilCLI(LightningCLI):
                         init["version"] = log_dir.name
             elif cls.__name__ == "WandbLogger":
                 os.environ.setdefault("WANDB_MODE", "offline")
-                init["save_dir"] = init.get("save_dir") or str(log_dir)
+                if init.get("save_dir") in (None, "", "."):  # "." is WandbLogger's default
+                    init["save_dir"] = str(log_dir)
                 init["project"] = init.get("project") or "hdril"
                 init["name"] = init.get("name") or f"{task}/{variant}/{log_dir.name}"
                 init.setdefault("group", task)

@@ -57,8 +57,11 @@ def test_the_wandb_logger_file_builds_a_run_in_the_run_directory(
     monkeypatch.setenv("WANDB_MODE", "disabled")
     args = _args(CONFIG, table_lift_train, table_lift_test, tmp_path / "runs")
     logger = ["-c", str(ROOT / "conf/logger/wandb.yaml")]
+    monkeypatch.chdir(tmp_path)
     assert hdril(["fit", *args, *ONE_EPOCH, *logger]) == 0
-    assert (tmp_path / "runs/table_lift/gru_gru/seed0/checkpoints/best.ckpt").is_file()
+    run = tmp_path / "runs/table_lift/gru_gru/seed0"
+    assert (run / "checkpoints/best.ckpt").is_file() and (run / "config.yaml").is_file()
+    assert not (tmp_path / "config.yaml").exists() and not (tmp_path / "wandb").exists()
 
 
 def test_nan_training_data_is_refused_before_training(
