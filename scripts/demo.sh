@@ -13,9 +13,9 @@ DATA="$DEMO_DIR/data/table_lift"
 PEG="$DEMO_DIR/data/peg_in_hole"
 
 echo "== 1. generate demonstrations (re-running resumes; finished files are kept)"
-"$HDRIL" generate --task table_lift --split train --demos 48 --workers "$WORKERS" --seed 0 \
+"$HDRIL" generate --task table_lift --split train --demos 800 --workers "$WORKERS" --seed 0 \
     --out "$DATA/train.h5"
-"$HDRIL" generate --task table_lift --split test --demos 10 --workers "$WORKERS" --seed 0 \
+"$HDRIL" generate --task table_lift --split test --demos 20 --workers "$WORKERS" --seed 0 \
     --out "$DATA/test.h5"
 "$HDRIL" generate --task peg_in_hole --split train --demos 8 --workers "$WORKERS" --seed 0 \
     --out "$PEG/train.h5"
@@ -35,10 +35,10 @@ echo "== 3. see one demonstration"
 "$HDRIL" plot --dataset "$PEG/train.h5" --demo 0 --out "$DEMO_DIR/peg_in_hole_demo0.png"
 
 echo "== 4. train the planner, ResInt Multi (HDR-IL) and GRU-GRU, fit the baselines; evaluate"
-"$HDRIL" reproduce --task table_lift --scale small --variants gru_gru resint_multi \
+"$HDRIL" reproduce --task table_lift --scale demo --variants gru_gru resint_multi \
     --baselines average nearest ridge \
     --data-dir "$DEMO_DIR/data" --out "$DEMO_DIR/reproduce" --workers "$WORKERS"
-"$HDRIL" test -c conf/table_lift/resint_multi.yaml -c conf/scale/small.yaml \
+"$HDRIL" test -c conf/table_lift/resint_multi.yaml -c conf/scale/demo.yaml \
     --data.train_path "$DATA/train.h5" --data.test_path "$DATA/test.h5" \
     --run_root "$DEMO_DIR/reproduce/runs" --ckpt_path best
 

@@ -91,7 +91,8 @@ def test_baselines_are_fitted_once_without_overlay_or_budget(tmp_path: Path) -> 
     assert not any(a.startswith("--model") for a in ridge)
     assert ridge[ridge.index("--run_name") + 1] == "seed0"  # the data seed, whatever asked
     fits = run.fits()
-    assert fits[:3] == [("average", 0), ("nearest", 0), ("ridge", 0)]
+    assert fits[-3:] == [("average", 0), ("nearest", 0), ("ridge", 0)]  # seconds each: last
+    assert fits[:2] == [("resint_multi", 0), ("planner", 0)]  # HDR-IL first
     assert fits.count(("resint_multi", 1)) == 1 and len(fits) == 3 + 2 * (len(TABLE_2) + 1)
     assert (
         Reproduction(

@@ -16,8 +16,12 @@ variant and the planner once per training seed (run ``seed<k>``), evaluates each
 (``eval/<row>-seed<k>``; baselines and the expert once, ``eval/<row>``), and adds the mean ± s.d.
 over seeds of every figure to the comparison (``hdril.eval.seeds``), per-seed values included.
 
-Scales: ``small`` (a few dozen demos, small networks, minutes: demos and tests) and ``paper``
-(the paper's 2,500 / 4,700 training demos and 127 / 281 test starts, Table 1 sizes; hours).
+Scales: ``small`` (a few dozen demos, small networks, minutes: tests of the whole pipeline),
+``demo`` (what ``make demo`` shows: 800 table-lift demos, hidden 128, the paper-scale recipe,
+1,000 optimiser steps per model, enough for HDR-IL to work; under ten minutes in all on an idle
+2-core CPU) and
+``paper`` (the paper's 2,500 / 4,700 training demos and 127 / 281 test starts, Table 1 sizes;
+hours).
 Everything is resumable: finished data files, trained runs (their ``last.ckpt``) and finished
 evaluations are kept and reused when the same command runs again.
 """
@@ -71,6 +75,15 @@ SCALES = {
         {"table_lift": 10, "peg_in_hole": 4},
         "scale/small.yaml",
         "scale/small.yaml",
+    ),
+    "demo": Scale(
+        {"table_lift": 800, "peg_in_hole": 200},
+        {"table_lift": 20, "peg_in_hole": 10},
+        "scale/demo.yaml",
+        "scale/demo_planner.yaml",
+        # 1,000 steps per model (conf/scale/demo.yaml); the times are caps for a busy machine
+        budgets={PLANNER: "00:00:00:40"},
+        default_budget="00:00:04:00",
     ),
     "paper": Scale(
         {"table_lift": 2500, "peg_in_hole": 4700},
@@ -330,11 +343,12 @@ class Reproduction:
         )
 
     def fits(self) -> list[tuple[str, int]]:
-        """(model, training seed) of every fit: the baselines once, then per seed HDR-IL's
-        parts first (the longest budgets, and what matters most), then the other variants."""
+        """(model, training seed) of every fit: per seed HDR-IL's parts first (the longest
+        budgets, and what matters most), then the other variants, then the baselines once
+        (seconds each, so they fill the slots the budgets leave)."""
         learned = self._fit_order()
-        out = [(name, self.request.seed) for name in self.baselines]
-        return out + [(name, seed) for seed in self.request.train_seeds for name in learned]
+        out = [(name, seed) for seed in self.request.train_seeds for name in learned]
+        return out + [(name, self.request.seed) for name in self.baselines]
 
     def _fit(self, name: str, threads: int, seed: int | None = None) -> None:
         run = self.run_dir(name, seed)

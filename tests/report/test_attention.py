@@ -137,3 +137,26 @@ def test_model_attention_bad_requests(trained_int: TrainedRun) -> None:
     plain = GruGruMulti(data=model.spec.to_dict(), hidden_size=8)
     with pytest.raises(HdrilError, match="no graph attention"):
         model_attention(plain, "grasp", 0)
+
+
+def test_dashboard_draws_an_observed_only_encoder_at_the_step_it_reads(
+    trained_int: TrainedRun, tmp_path: Path
+) -> None:
+    """The paper-scale recipe's encoder reads only the start state: Fig. 2's second step does
+    not exist for it, so the dashboard draws step 0 and says so instead of failing."""
+    from hdril.eval.results import load_runs
+    from hdril.report.dashboard import ReportOptions, compute_attention
+    from tests.report.fabricate import fabricate_eval_dir
+
+    ckpt = torch.load(trained_int.checkpoint, map_location="cpu", weights_only=True)
+    ckpt["hyper_parameters"]["encoder_reads"] = "observed"
+    observed_only = tmp_path / "observed.ckpt"
+    torch.save(ckpt, observed_only)
+    fabricate_eval_dir(
+        tmp_path / "study", "hdr_il", label="HDR-IL", variant="resint_multi", gifs=0,
+        checkpoint=str(observed_only), demo_states=trained_int.states,
+    )  # fmt: skip
+    notes: list[str] = []
+    maps = compute_attention(load_runs([tmp_path / "study"]), ReportOptions(), notes)
+    assert list(maps) == ["HDR-IL"]
+    assert notes == ["HDR-IL: its encoder reads no step 1; attention shown at step 0"]

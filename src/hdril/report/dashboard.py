@@ -83,7 +83,7 @@ def compute_attention(
     if not options.attention:
         return {}
     from hdril.models.loading import load_checkpoint
-    from hdril.report.attention import graph_of, model_attention
+    from hdril.report.attention import graph_of, model_attention, step_tick
 
     out: dict[str, AttentionMap] = {}
     asked = options.attention_primitive
@@ -120,10 +120,16 @@ def compute_attention(
         if states is not None and states.shape[2] != spec.num_features:
             notes.append(f"{name}: projections do not match the checkpoint's features")
             states = None
+        step = options.attention_step
+        try:
+            step_tick(model, list(spec.primitive_names).index(primitive), step)
+        except HdrilError:  # e.g. an encoder that reads the observed state only
+            notes.append(f"{name}: its encoder reads no step {step}; attention shown at step 0")
+            step = 0
         out[name] = model_attention(
             model,
             primitive,
-            options.attention_step,
+            step,
             states,
             layer=options.attention_layer,
             head=options.attention_head,
