@@ -123,7 +123,7 @@ def test_reproduce_runs_from_an_installed_wheel_outside_the_checkout(tmp_path: P
     out = work / "runs/reproduce/table_lift-small"
     summary = json.loads((out / "comparison.json").read_text())
     labels = [
-        json.loads((Path(p) / "evaluation.json").read_text())["label"]
+        json.loads((work / p / "evaluation.json").read_text())["label"]  # relative to work
         for p in summary["evaluations"]
     ]
     assert labels == ["expert", "HDR-IL", "ResInt Multi"]
