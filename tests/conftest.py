@@ -27,6 +27,28 @@ def _no_wandb(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("WANDB_MODE", "disabled")
 
 
+@pytest.fixture(autouse=True)
+def _lightning_logs_to_this_test() -> Iterator[None]:
+    """Lightning's log handlers keep the stream of the test that first logged (pytest's capture,
+    closed afterwards); point them at this test's stderr, and back after it."""
+    import logging
+    import sys
+
+    handlers = [
+        handler
+        for name in list(logging.root.manager.loggerDict)
+        if name.startswith("lightning")
+        for handler in logging.getLogger(name).handlers
+        if isinstance(handler, logging.StreamHandler)
+    ]
+    before = [handler.stream for handler in handlers]
+    for handler in handlers:
+        handler.stream = sys.stderr  # setStream would flush a closed one
+    yield
+    for handler, stream in zip(handlers, before):
+        handler.stream = stream
+
+
 def make_dataset(out: Path, task: str, split: str, demos: int, seed: int = 0) -> Path:
     request = GenerateRequest(GeneratorSpec(task), split=split, demos=demos, out=out, seed=seed)
     generate(request)

@@ -8,8 +8,6 @@ real work (simulation, training), which keeps the whole sweep fast.
 from __future__ import annotations
 
 import argparse
-import logging
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -282,11 +280,6 @@ def test_bad_input_is_one_error_line(
     command: str, build, fragment: str, table_lift_test: Path, tmp_path: Path, capsys
 ) -> None:
     argv = build(table_lift_test, tmp_path)
-    # Lightning's handlers keep the stderr of the test that first logged; point them here.
-    for name in [n for n in logging.root.manager.loggerDict if n.startswith("lightning")]:
-        for handler in logging.getLogger(name).handlers:
-            if isinstance(handler, logging.StreamHandler):
-                handler.stream = sys.stderr  # setStream would flush the closed one
     try:
         code = main(argv)
     except SystemExit as exc:
