@@ -119,3 +119,17 @@ def test_truncated_and_foreign_checkpoints_are_one_line(tmp_path: Path) -> None:
     torch.save([1, 2, 3], other)
     with pytest.raises(HdrilError, match="not a Lightning checkpoint"):
         checkpoint_class(other)
+
+
+def test_report_on_an_untrusted_folder_skips_the_checkpoint(tmp_path: Path, trap_module: str):
+    from hdril.report.dashboard import ReportOptions, write_report
+    from hdril.report.runs import load_runs
+    from tests.report.fabricate import fabricate_eval_dir
+
+    ckpt = crafted(tmp_path, f"{trap_module}.Model")
+    runs = tmp_path / "runs"
+    fabricate_eval_dir(runs, "a", label="A", variant="int", gifs=0, checkpoint=str(ckpt))
+    report = write_report(load_runs([runs]), tmp_path / "out", ReportOptions())
+    assert any("refusing to import" in note for note in report.notes), report.notes
+    assert trap_module not in sys.modules
+    assert (tmp_path / "out/index.html").is_file()
