@@ -8,8 +8,6 @@ real work (simulation, training), which keeps the whole sweep fast.
 from __future__ import annotations
 
 import argparse
-import logging
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -282,24 +280,10 @@ def test_bad_input_is_one_error_line(
     command: str, build, fragment: str, table_lift_test: Path, tmp_path: Path, capsys
 ) -> None:
     argv = build(table_lift_test, tmp_path)
-    # Lightning's handlers keep the stderr of the test that first logged; point them here for
-    # this test only (later tests must not inherit this test's capture, closed after it).
-    handlers = [
-        handler
-        for name in [n for n in logging.root.manager.loggerDict if n.startswith("lightning")]
-        for handler in logging.getLogger(name).handlers
-        if isinstance(handler, logging.StreamHandler)
-    ]
-    streams = [handler.stream for handler in handlers]
-    for handler in handlers:
-        handler.stream = sys.stderr  # setStream would flush the closed one
     try:
         code = main(argv)
     except SystemExit as exc:
         code = exc.code
-    finally:
-        for handler, stream in zip(handlers, streams):
-            handler.stream = stream
     captured = capsys.readouterr()
     assert code not in (0, None), f"{argv} exited 0"
     assert "Traceback" not in captured.err, captured.err
