@@ -92,7 +92,8 @@ def test_baselines_are_fitted_once_without_overlay_or_budget(tmp_path: Path) -> 
     assert ridge[ridge.index("--run_name") + 1] == "seed0"  # the data seed, whatever asked
     fits = run.fits()
     assert fits[-3:] == [("average", 0), ("nearest", 0), ("ridge", 0)]  # seconds each: last
-    assert fits[:2] == [("resint_multi", 0), ("planner", 0)]  # HDR-IL first
+    # HDR-IL's dynamics first, one long fit beside it, then the short planner
+    assert fits[:3] == [("resint_multi", 0), ("gru_gru", 0), ("planner", 0)]
     assert fits.count(("resint_multi", 1)) == 1 and len(fits) == 3 + 2 * (len(TABLE_2) + 1)
     assert (
         Reproduction(

@@ -276,9 +276,13 @@ class Reproduction:
                 self._step(self._steps_done, self.total_steps, label)
 
     def _fit_order(self) -> list[str]:
-        # HDR-IL's parts first: they have the longest budgets and matter most
-        names = [n for n in _hdr_il_parts() if n in self.variants or n == PLANNER]
-        return names + [n for n in self.variants if n not in names]
+        """HDR-IL's dynamics model first (the longest budget, and what matters most), then one
+        other variant beside it, then the planner (the shortest budget, so the slot it frees is
+        not left waiting on a long fit), then the rest."""
+        hdr_il = _hdr_il_parts()
+        dynamics = [n for n in hdr_il if n != PLANNER and n in self.variants]
+        others = [n for n in self.variants if n not in hdr_il]
+        return [*dynamics, *others[:1], PLANNER, *others[1:]]
 
     # -- data --------------------------------------------------------------------------------
     def generate(self) -> None:
