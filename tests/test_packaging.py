@@ -126,5 +126,5 @@ def test_reproduce_runs_from_an_installed_wheel_outside_the_checkout(tmp_path: P
         json.loads((work / p / "evaluation.json").read_text())["label"]  # relative to work
         for p in summary["evaluations"]
     ]
-    assert labels == ["expert", "HDR-IL", "ResInt Multi"]
+    assert labels == ["expert", "HDR-IL", "ResInt Multi", "Average", "Nearest", "Ridge"]
     assert "| HDR-IL |" in (out / "comparison.md").read_text()

@@ -514,7 +514,12 @@ def build_parser() -> argparse.ArgumentParser:
     rpt.add_argument("--study", help="study name for grouping (default: the runs' folder name)")
     rpt.add_argument("--title", help="page title")
     rpt.add_argument("--attention-primitive", help="primitive of the attention picture (first)")
-    rpt.add_argument("--attention-step", type=int, default=1, help="step in its window (1)")
+    rpt.add_argument(
+        "--attention-step",
+        type=int,
+        default=None,
+        help="step in its window (default 1, or 0 where the encoder reads only the start state)",
+    )
     rpt.add_argument("--attention-layer", type=int, default=-1, help="GAT layer (-1: last)")
     rpt.add_argument("--attention-threshold", type=float, default=0.08, help="edges drawn above")
     rpt.add_argument("--no-attention", action="store_true", help="skip loading checkpoints")

@@ -122,8 +122,7 @@ def test_truncated_and_foreign_checkpoints_are_one_line(tmp_path: Path) -> None:
 
 
 def test_report_on_an_untrusted_folder_skips_the_checkpoint(tmp_path: Path, trap_module: str):
-    from hdril.report.runs import load_runs
-
+    from hdril.eval.results import load_runs
     from hdril.report.dashboard import ReportOptions, write_report
     from tests.report.fabricate import fabricate_eval_dir
 

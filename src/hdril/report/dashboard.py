@@ -43,7 +43,9 @@ class ReportOptions:
     trajectory_demo: int = 0
     attention: bool = True
     attention_primitive: str | None = None  # None: the first primitive
-    attention_step: int = 1  # Fig. 2 shows the 2nd step of the GRU
+    # Fig. 2 shows the 2nd step of the GRU; None: that one, or step 0 for an encoder that reads
+    # only the observed start state (an explicit step it cannot read is an error)
+    attention_step: int | None = None
     attention_layer: int = -1
     attention_head: int | None = None
     attention_threshold: float = PAPER_THRESHOLD
@@ -121,11 +123,13 @@ def compute_attention(
             notes.append(f"{name}: projections do not match the checkpoint's features")
             states = None
         step = options.attention_step
-        try:
-            step_tick(model, list(spec.primitive_names).index(primitive), step)
-        except HdrilError:  # e.g. an encoder that reads the observed state only
-            notes.append(f"{name}: its encoder reads no step {step}; attention shown at step 0")
-            step = 0
+        if step is None:
+            step = 1
+            try:
+                step_tick(model, list(spec.primitive_names).index(primitive), step)
+            except HdrilError:  # an encoder that reads the observed state only
+                notes.append(f"{name}: its encoder reads no step 1; attention shown at step 0")
+                step = 0
         out[name] = model_attention(
             model,
             primitive,
