@@ -1,11 +1,12 @@
 # The `hdril reproduce --scale demo` overlay (what `make demo` trains): the paper-scale recipe
 # (conf/scale/paper.yaml: encoder reads the observed state, KL 1e-5, latent spread starting at
 # 0.05, learning rate 1e-3 halved on a plateau, batch 16) on networks of hidden size 128 instead
-# of 512, so that 800 demonstrations and 2.5 minutes of one CPU core each are enough for HDR-IL's
+# of 512, so that 800 demonstrations and 1,000 optimiser steps each are enough for HDR-IL's
 # ResInt Multi to grasp within ~1-2 cm and succeed in closed loop. The patience is longer than
 # paper.yaml's because an epoch here is only ~45 optimiser steps. The budget is 1,000 optimiser
-# steps (about 2.5 minutes of one core on an idle machine), so the demo's result does not depend
-# on how busy the machine is; `hdril reproduce --scale demo` caps each fit at 4 minutes too.
+# steps (one core on the idle machine: ResInt Multi 80 s, GRU-GRU about 4.3 minutes), so the
+# demo's result does not depend on how busy the machine is; `hdril reproduce --scale demo` caps
+# each fit at 5 minutes too.
 model:
   init_args:
     hidden_size: 128

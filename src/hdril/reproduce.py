@@ -83,7 +83,7 @@ SCALES = {
         "scale/demo_planner.yaml",
         # 1,000 steps per model (conf/scale/demo.yaml); the times are caps for a busy machine
         budgets={PLANNER: "00:00:00:40"},
-        default_budget="00:00:04:00",
+        default_budget="00:00:05:00",
     ),
     "paper": Scale(
         {"table_lift": 2500, "peg_in_hole": 4700},
