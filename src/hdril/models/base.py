@@ -45,7 +45,6 @@ from hdril.models.fused import (
 )
 from hdril.models.graph import FeatureGraphAttention
 from hdril.models.latent import GaussianLatent
-from hdril.models.metrics import tick_error_cm
 from hdril.models.net import DynamicsNet, EncoderReads, NetOutput, Output
 from hdril.models.spec_module import SpecModule, allowed, require, spoken
 from hdril.models.trajectory_metrics import TrajectoryMetrics, error_metrics
@@ -405,18 +404,10 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
 
     def _evaluate(self, batch: dict[str, Any], stage: str) -> None:
         out = self.objective(batch, sample=False)
-        states = batch["states"]
-        k = self.spec.observed
-        size = states.shape[0]
-        pred = self.rollout(states[:, :k])
-        target = states[:, k:]
-        free_mse = F.mse_loss(self.normalize(pred), self.normalize(target))
+        size = batch["states"].shape[0]
         self.log(f"{stage}/loss", out["loss"], prog_bar=True, batch_size=size, sync_dist=True)
         self.log(f"{stage}/recon", out["recon"], batch_size=size, sync_dist=True)
-        self.log(f"{stage}/free_mse", free_mse, batch_size=size, sync_dist=True)
-        errors = tick_error_cm(pred, target, self.position_indices)
-        self.metrics[f"{stage}_primitive"].update(errors, batch["primitive"][:, k:])
-        self.metrics[f"{stage}_phase"].update(errors, batch["phase"][:, k:])
+        self.update_rollout_errors(batch, stage)
 
     # -- optimisation ----------------------------------------------------------------------
     def param_groups(self) -> tuple[list[nn.Parameter], list[nn.Parameter]]:

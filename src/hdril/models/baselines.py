@@ -33,7 +33,6 @@ from typing import Any, ClassVar
 import lightning as L
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 from hdril.data.spec import DataSpec
@@ -107,6 +106,18 @@ class BaselineOutput:
     pred: Tensor  # (B, steps, F)
 
 
+@dataclass(frozen=True)
+class WindowFit:
+    """What one window's predictor is fitted from, all in normalised units."""
+
+    seeds: np.ndarray  # (n, k, F) training seeds
+    targets: np.ndarray  # (n, steps, F) what follows each
+    val_seeds: np.ndarray  # (v, k, F), possibly empty
+    val_targets: np.ndarray  # (v, steps, F)
+    score: Score  # (pred, target) -> the paper's error (cm)
+    index: np.ndarray  # (n,) which training demo each row is
+
+
 class WindowPredictor(nn.Module):
     """Predicts one window's ``steps`` normalised states from its normalised seed (B, k, F).
 
@@ -122,18 +133,8 @@ class WindowPredictor(nn.Module):
         self.register_buffer("fitted", torch.zeros((), dtype=torch.bool))
         self.register_load_state_dict_pre_hook(_resize_buffers)
 
-    def fit(
-        self,
-        seeds: np.ndarray,
-        targets: np.ndarray,
-        val_seeds: np.ndarray,
-        val_targets: np.ndarray,
-        score: Score,
-        index: np.ndarray,
-    ) -> None:
-        """Fit from normalised training seeds (n, k, F) and targets (n, steps, F); the
-        validation pair may be empty; ``score`` turns predictions into the paper's error (cm);
-        ``index`` names each training demo."""
+    def fit(self, data: WindowFit) -> None:
+        """Fit from one window's normalised training (and validation) seeds and targets."""
         raise NotImplementedError
 
     def predict(self, seed: Tensor) -> Tensor:
@@ -182,16 +183,8 @@ class AverageWindow(WindowPredictor):
         super().__init__(steps, features)
         self.register_buffer("mean", torch.zeros(steps, features))
 
-    def fit(
-        self,
-        seeds: np.ndarray,
-        targets: np.ndarray,
-        val_seeds: np.ndarray,
-        val_targets: np.ndarray,
-        score: Score,
-        index: np.ndarray,
-    ) -> None:
-        self._store(mean=average_fit(targets))
+    def fit(self, data: WindowFit) -> None:
+        self._store(mean=average_fit(data.targets))
 
     def predict(self, seed: Tensor) -> Tensor:
         return self.mean.unsqueeze(0).expand(seed.shape[0], -1, -1)
@@ -204,16 +197,9 @@ class NearestWindow(WindowPredictor):
         self.register_buffer("targets", torch.zeros(0))
         self.register_buffer("demo_index", torch.zeros(0, dtype=torch.long))
 
-    def fit(
-        self,
-        seeds: np.ndarray,
-        targets: np.ndarray,
-        val_seeds: np.ndarray,
-        val_targets: np.ndarray,
-        score: Score,
-        index: np.ndarray,
-    ) -> None:
-        self._store(seeds=seeds, targets=targets, demo_index=np.asarray(index, dtype=np.int64))
+    def fit(self, data: WindowFit) -> None:
+        index = np.asarray(data.index, dtype=np.int64)
+        self._store(seeds=data.seeds, targets=data.targets, demo_index=index)
 
     def rows(self, seed: Tensor) -> Tensor:
         """The training row nearest to each seed (B, k, F)."""
@@ -234,22 +220,15 @@ class RidgeWindow(WindowPredictor):
         self.register_buffer("val_err_cm", torch.full((len(lambdas),), math.nan))
         self.register_buffer("chosen", torch.tensor(math.nan))
 
-    def fit(
-        self,
-        seeds: np.ndarray,
-        targets: np.ndarray,
-        val_seeds: np.ndarray,
-        val_targets: np.ndarray,
-        score: Score,
-        index: np.ndarray,
-    ) -> None:
+    def fit(self, data: WindowFit) -> None:
         lambdas = [float(v) for v in self.lambdas]
-        n = len(seeds)
-        solutions = ridge_path(seeds.reshape(n, -1), targets.reshape(n, -1), lambdas)
-        if len(val_seeds):
-            flat = val_seeds.reshape(len(val_seeds), -1)
+        n = len(data.seeds)
+        solutions = ridge_path(data.seeds.reshape(n, -1), data.targets.reshape(n, -1), lambdas)
+        if len(data.val_seeds):
+            flat = data.val_seeds.reshape(len(data.val_seeds), -1)
+            shape = data.val_targets.shape
             errors = [
-                score((flat @ s.weight + s.bias).reshape(val_targets.shape), val_targets)
+                data.score((flat @ s.weight + s.bias).reshape(shape), data.val_targets)
                 for s in solutions
             ]
         elif len(solutions) == 1:
@@ -365,7 +344,7 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
         windows = self.split_windows(normalised(train))
         val_windows = self.split_windows(normalised(val))
         for net, (seeds, targets), (vs, vt) in zip(self.nets, windows, val_windows):
-            net.fit(seeds, targets, vs, vt, self.error_cm, index)
+            net.fit(WindowFit(seeds, targets, vs, vt, self.error_cm, index))
 
     def fit_report(self) -> dict[str, Any]:
         """What the fit chose (ridge: the grid, validation errors and lambda per window)."""
@@ -421,16 +400,7 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
         return self.denormalize(trajectory[:, k:])
 
     def _evaluate(self, batch: dict[str, Any], stage: str) -> None:
-        states = batch["states"]
-        k = self.spec.observed
-        size = states.shape[0]
-        pred = self.rollout(states[:, :k])
-        target = states[:, k:]
-        free_mse = F.mse_loss(self.normalize(pred), self.normalize(target))
-        self.log(f"{stage}/free_mse", free_mse, batch_size=size, sync_dist=True)
-        errors = tick_error_cm(pred, target, self.position_indices)
-        self.metrics[f"{stage}_primitive"].update(errors, batch["primitive"][:, k:])
-        self.metrics[f"{stage}_phase"].update(errors, batch["phase"][:, k:])
+        self.update_rollout_errors(batch, stage)
 
 
 def _collect(loader: Any) -> tuple[np.ndarray | None, np.ndarray]:

@@ -4,8 +4,9 @@ Dynamics models and the closed-form baselines are compared on the same numbers: 
 gripper error per primitive and per phase (cm) of validation and test, under the same metric
 names (``val/err_cm/<primitive>``, ``test/err_cm_phase/<phase>``, ...), which checkpointing,
 sweeps and reports read. A predictor mixes this in before its LightningModule base and provides
-``spec``, ``rollout(observed)`` and ``_evaluate(batch, stage)``; ``error_metrics`` builds the
-accumulators it updates.
+``spec``, ``position_indices``, ``normalize``, ``rollout(observed)`` and ``_evaluate(batch,
+stage)`` (which calls :meth:`TrajectoryMetrics.update_rollout_errors`); ``error_metrics`` builds
+the accumulators it updates.
 """
 
 from __future__ import annotations
@@ -13,10 +14,11 @@ from __future__ import annotations
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from hdril.data.spec import DataSpec
-from hdril.models.metrics import GroupedError
+from hdril.models.metrics import GroupedError, tick_error_cm
 
 
 def error_metrics(spec: DataSpec) -> nn.ModuleDict:
@@ -36,6 +38,23 @@ class TrajectoryMetrics:
 
     spec: DataSpec
     metrics: nn.ModuleDict
+    position_indices: list[int]
+
+    def update_rollout_errors(self, batch: dict[str, Any], stage: str) -> None:
+        """Free-run the batch from its observed states: log the normalised MSE and add the
+        per-tick gripper errors (cm) to the stage's per-primitive and per-phase accumulators."""
+        states = batch["states"]
+        k = self.spec.observed
+        pred = self.rollout(states[:, :k])  # type: ignore[attr-defined]
+        target = states[:, k:]
+        normalize = self.normalize  # type: ignore[attr-defined]
+        free_mse = F.mse_loss(normalize(pred), normalize(target))
+        self.log(  # type: ignore[attr-defined]
+            f"{stage}/free_mse", free_mse, batch_size=states.shape[0], sync_dist=True
+        )
+        errors = tick_error_cm(pred, target, self.position_indices)
+        self.metrics[f"{stage}_primitive"].update(errors, batch["primitive"][:, k:])
+        self.metrics[f"{stage}_phase"].update(errors, batch["phase"][:, k:])
 
     def _log_errors(self, stage: str) -> None:
         for kind, names in (
