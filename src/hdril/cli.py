@@ -222,6 +222,21 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0 if result.max_abs_difference <= args.tolerance else 1
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from hdril.data.export import export_dataset
+
+    out = export_dataset(
+        Path(args.dataset),
+        args.format,
+        Path(args.out),
+        val_fraction=args.val_fraction,
+        split_seed=args.split_seed,
+        overwrite=args.overwrite,
+    )
+    print(f"{out}: {args.format} export of {args.dataset}")
+    return 0
+
+
 # -- pictures ---------------------------------------------------------------------------------
 def cmd_render(args: argparse.Namespace) -> int:
     from hdril.data.replay import render_demo
@@ -483,6 +498,25 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--demo", type=int, default=0, help="position in index order")
     replay.add_argument("--tolerance", type=float, default=0.0)
     replay.set_defaults(func=cmd_replay)
+    export = dsub.add_parser(
+        "export", help="write a dataset in robomimic's or LeRobot's layout, for their trainers"
+    )
+    export.add_argument("dataset", type=path_arg, help="hdril dataset file (.h5)")
+    export.add_argument("--format", required=True, choices=("robomimic", "lerobot"))
+    export.add_argument(
+        "--out", type=path_arg, required=True, help="robomimic: a .hdf5 file; lerobot: a folder"
+    )
+    export.add_argument(
+        "--val-fraction",
+        type=float,
+        default=0.1,
+        help="share of a training file's demos in the valid split (the DataModule's default)",
+    )
+    export.add_argument(
+        "--split-seed", type=int, default=0, help="seed of that split (data.split_seed)"
+    )
+    export.add_argument("--overwrite", action="store_true", help="replace an existing export")
+    export.set_defaults(func=cmd_export)
 
     r = sub.add_parser("render", help="GIF of a stored demo (tiny renderer, headless)")
     r.add_argument("--dataset", type=path_arg, required=True)

@@ -4,7 +4,10 @@ A learned model predicts states; only their gripper poses are executed: each tic
 commanded (by inverse kinematics) towards that tick's predicted grasp-link pose, the grippers
 open or close as the task's declared schedule says for the primitive being executed, the physics
 runs, grasps are attached where the fingers closed on an object, and the state is recorded
-exactly as the dataset records it. Success is the task's own ``check_success``.
+exactly as the dataset records it. Success is the task's own ``check_success``. Each tick is one
+``step`` of the gymnasium environment (``hdril.envs``) that outside policies are run in, so both
+are judged by one code path; what this class adds is the policy side of hdril's models: the
+gripper schedule and the lag compensation that turn predicted poses into actions.
 
 The executor is stepwise so that a caller can re-plan: ``reset`` a start, ``run`` a predicted
 segment, read back the achieved states, predict the next segment from them, ``run`` it, and so
@@ -20,19 +23,17 @@ bit: the tick here is the expert's tick.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from hdril.control.tracking import ArmTracker, Tracking
+from hdril.envs.bimanual import BimanualEnv, check_parameters, make_action, with_ik_iterations
 from hdril.errors import HdrilError
 from hdril.sim.config import build_config
-from hdril.sim.episode import read_state
 from hdril.sim.render import Camera
-from hdril.sim.scene import BimanualScene, PhysicsConfig, RigConfig
-from hdril.sim.tasks import get_task
+from hdril.sim.scene import PhysicsConfig, RigConfig
 from hdril.sim.tasks.base import Success, Task
 
 GRIPPERS = 2
@@ -115,20 +116,6 @@ def check_targets(task: Task, targets: Any, primitives: Any) -> tuple[np.ndarray
     return grippers[..., :3].copy(), grippers[..., 3:] / scale[..., None]
 
 
-def check_parameters(task: Task, parameters: Any) -> np.ndarray:
-    """A finite (P,) start vector in the task's ``parameter_names`` order."""
-    parameters = np.asarray(parameters, dtype=np.float64)
-    expected = len(task.parameter_names)
-    if parameters.shape != (expected,):
-        raise HdrilError(
-            f"parameters must have shape ({expected},) for task {task.name!r} "
-            f"({', '.join(task.parameter_names)}), got {parameters.shape}"
-        )
-    if not np.isfinite(parameters).all():
-        raise HdrilError(f"start parameters are not finite: {parameters.tolist()}")
-    return parameters
-
-
 class TrajectoryExecutor:
     """One simulator (one PyBullet client) that executes gripper-pose trajectories of a task.
 
@@ -147,27 +134,36 @@ class TrajectoryExecutor:
         camera: Camera | None = None,
         tracking: Tracking | None = None,
     ) -> None:
-        self.task = get_task(task, task_config)
+        tracking = tracking or Tracking()
+        if not isinstance(rig, RigConfig):
+            try:
+                rig = build_config(RigConfig, rig)
+            except (TypeError, ValueError) as exc:
+                raise HdrilError(f"bad rig configuration: {exc}") from None
+        self.env = BimanualEnv(
+            task,
+            task_config,
+            physics,
+            with_ik_iterations(rig, tracking.ik_iterations),
+            render_mode="rgb_array" if render else None,
+            camera=camera,
+        )
+        self.task = self.env.task
         if len(self.task.gripper_schedule) != len(self.task.primitive_names):
+            self.env.close()
             raise HdrilError(
                 f"task {self.task.name!r} declares no gripper schedule for its "
                 f"{len(self.task.primitive_names)} primitives; it cannot be executed"
             )
-        if not isinstance(physics, PhysicsConfig):
-            physics = self.task.physics(physics)
-        if not isinstance(rig, RigConfig):
-            rig = build_config(RigConfig, rig)
         self.render = render
-        self.camera = camera or Camera()
-        self.tracking = tracking or Tracking()
-        if self.tracking.ik_iterations is not None:
-            rig = dataclasses.replace(rig, ik_iterations=self.tracking.ik_iterations)
-        self.scene = BimanualScene(physics, rig, visual=render)
+        self.camera = self.env.camera
+        self.tracking = tracking
+        self.scene = self.env.scene
         self.frames: list[np.ndarray] = []
         self._states: list[np.ndarray] = []
-        self._gain = self.tracking.gain(physics)
+        self._gain = tracking.gain(self.env.physics)
         self._clock = _Clock()
-        self._trackers = [ArmTracker(self.tracking, self._gain) for _ in range(GRIPPERS)]
+        self._trackers = [ArmTracker(tracking, self._gain) for _ in range(GRIPPERS)]
         self._ready = False
 
     @classmethod
@@ -194,10 +190,7 @@ class TrajectoryExecutor:
     # -- stepwise API ------------------------------------------------------------------------
     def reset(self, parameters: Any) -> None:
         """Rebuild the world and place the objects at the start given by ``parameters``."""
-        parameters = check_parameters(self.task, parameters)
-        self.scene.rebuild()
-        self.task.build(self.scene)
-        self.task.setup(self.scene, parameters)
+        self.env.reset(options={"parameters": check_parameters(self.task, parameters)})
         self.frames = []
         self._states = []
         self._clock = _Clock()
@@ -210,28 +203,25 @@ class TrajectoryExecutor:
             raise HdrilError("reset(parameters) must be called before run()")
         positions, orientations = check_targets(self.task, targets, primitives)
         primitives = np.asarray(primitives)
-        scene, task = self.scene, self.task
-        bodies = task.object_bodies()
-        references = task.reference_orientations
-        out = np.empty((positions.shape[0], 7 * len(task.entity_names())), dtype=np.float64)
+        out = np.empty((positions.shape[0], self.env.observation_space["state"].shape[0]))
+        box = self.env.action_space
         for t in range(positions.shape[0]):
             primitive = int(primitives[t])
-            closed = task.gripper_closed(primitive, self._clock.advance(primitive))
-            for arm in range(GRIPPERS):
-                target = (positions[t, arm], orientations[t, arm])
-                achieved = scene.arms[arm].grasp_pose()
-                position, orientation = self._trackers[arm].command(target, achieved, closed[arm])
-                scene.command(arm, position, orientation, closed=closed[arm])
-            scene.step()
-            for arm in range(GRIPPERS):
-                if closed[arm]:
-                    # a closed gripper holds whatever object both its fingers touch
-                    for body in bodies:
-                        if scene.try_attach(arm, body):
-                            break
-            out[t] = read_state(scene, task, references)
+            closed = self.task.gripper_closed(primitive, self._clock.advance(primitive))
+            commands = [
+                tracker.command((positions[t, arm], orientations[t, arm]), achieved, closed[arm])
+                for arm, (tracker, achieved) in enumerate(
+                    zip(self._trackers, self.env.grasp_poses())
+                )
+            ]
+            action = make_action(
+                np.asarray([c[0] for c in commands]), np.asarray([c[1] for c in commands]), closed
+            )
+            # a predicted target far outside any arm's reach is commanded at the reach box
+            observation, *_ = self.env.step(np.clip(action, box.low, box.high))
+            out[t] = observation["state"]
             if self.render:
-                self.frames.append(self.camera.render(scene.client))
+                self.frames.append(self.env.render())
         self._states.extend(out)
         return out
 
@@ -241,7 +231,7 @@ class TrajectoryExecutor:
             raise HdrilError("reset(parameters) must be called before outcome()")
         if self._states and not np.isfinite(np.asarray(self._states)).all():
             return Success(False, "non-finite state recorded")
-        return self.task.check_success(self.scene)
+        return self.env.judge()
 
     @property
     def states(self) -> np.ndarray:
@@ -259,7 +249,7 @@ class TrajectoryExecutor:
         return RolloutResult(verdict.ok, verdict.reason, states, frames)
 
     def close(self) -> None:
-        self.scene.close()
+        self.env.close()
 
     def __enter__(self) -> TrajectoryExecutor:
         return self

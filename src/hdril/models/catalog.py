@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-Family = Literal["single", "multi", "baseline", "planner", "combined", "reference"]
+Family = Literal["single", "multi", "baseline", "planner", "combined", "peer", "reference"]
 FAMILIES: tuple[str, ...] = get_args(Family)
 
 
@@ -57,6 +57,8 @@ CATALOG: tuple[Entry, ...] = (
     Entry("average_multi", "Average Multi", "baseline", f"{_B}.AverageTrajectoryMulti"),
     Entry("nearest_multi", "Nearest Multi", "baseline", f"{_B}.NearestDemoMulti"),
     Entry("ridge_multi", "Ridge Multi", "baseline", f"{_B}.RidgeTrajectoryMulti"),
+    # Policies trained with another framework's own code and run in hdril's gymnasium env.
+    Entry("bc_rnn", "BC-RNN (robomimic)", "peer"),
     Entry("expert", "expert", "reference"),
 )
 
