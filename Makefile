@@ -9,6 +9,10 @@ WORKERS ?= 2
 
 .PHONY: install demo test test-slow bench lint format clean
 
+# Peer frameworks in their own virtual environments: make peers-robomimic, peers-lerobot,
+# test-peers (the exports read back by robomimic's and LeRobot's own loaders).
+include peers/peers.mk peers/lerobot.mk
+
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
@@ -45,4 +49,4 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 
 clean:
-	rm -rf $(VENV) runs .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(ROBOMIMIC_VENV) $(LEROBOT_VENV) runs .pytest_cache .ruff_cache

@@ -1,9 +1,10 @@
 """The scripted expert through the gymnasium environment: same outcomes as generation?
 
-For each of ``--starts`` fresh starts (attempt 0 of demo indices 0.., failures included), the
-expert runs once as generation runs it (``DemoGenerator.run``) and once more as its recorded
-commands stepped through ``BimanualEnv`` from the same start. Prints both success rates, how
-many starts agree, how many replays are bit-identical, and the time per tick of each path.
+For each of ``--starts`` fresh starts (attempt 0 of validation-split indices 0..,
+failures included), the expert runs once as generation runs it (``DemoGenerator.run``) and
+once more as its recorded commands stepped through ``BimanualEnv`` from the same start.
+Prints both success rates, how many starts agree, how many replays are bit-identical, and the
+time per tick of each path.
 
     .venv/bin/python bench/env_replay.py --task table_lift --starts 150
 """
@@ -33,7 +34,7 @@ def main() -> None:
     ticks = env.num_ticks
     for index in range(args.starts):
         start = time.perf_counter()
-        episode = generator.run(args.seed, "bench", index, 0)
+        episode = generator.run(args.seed, "val", index, 0)
         generation_s += time.perf_counter() - start
         start = time.perf_counter()
         env.reset(options={"parameters": episode.parameters})

@@ -3,10 +3,12 @@
 # both tasks into train/test datasets, summarise and validate them, draw one demo of each, then
 # train the planner, HDR-IL's ResInt Multi and GRU-GRU briefly, fit the closed-form baselines
 # (average trajectory, nearest demo, ridge regression: seconds), execute every projection in the
-# simulator from the held-out starts, print the comparison table (errors in cm, success) and
-# write the HTML dashboard.
+# simulator from the held-out starts, print the comparison table (errors in cm, success),
+# write the HTML dashboard, then drive the table-lift gymnasium environment with a random and the
+# scripted policy and export the held-out file for robomimic and LeRobot.
 set -euo pipefail
 HDRIL=${HDRIL:-.venv/bin/hdril}
+PYTHON=${PYTHON:-.venv/bin/python}
 DEMO_DIR=${DEMO_DIR:-runs/demo}
 WORKERS=${WORKERS:-2}
 DATA="$DEMO_DIR/data/table_lift"
@@ -44,6 +46,34 @@ echo "== 4. train the planner, ResInt Multi (HDR-IL) and GRU-GRU, fit the baseli
 
 echo "== 5. the dashboard comparing the variants (self-contained HTML, opens from disk)"
 "$HDRIL" report "$DEMO_DIR/reproduce" --out "$DEMO_DIR/report"
+
+echo "== 6. the tasks for other frameworks: a gymnasium env, robomimic and LeRobot exports"
+"$PYTHON" - "$DATA/test.h5" <<'PY'
+import sys
+
+import gymnasium
+
+import hdril.envs  # noqa: F401  (registers hdril/TableLift-v0)
+from hdril.data.reader import DemoDataset
+from hdril.envs import actions_from_demo
+
+env = gymnasium.make("hdril/TableLift-v0")
+env.reset(seed=0)
+for _ in range(env.spec.max_episode_steps):
+    *_, info = env.step(env.action_space.sample())
+print(f"random policy in hdril/TableLift-v0: success {info['is_success']}")
+demo = DemoDataset(sys.argv[1]).demo(0)
+env.close()
+env = hdril.envs.BimanualEnv.from_dataset(sys.argv[1])
+env.reset(options={"parameters": demo["parameters"]})
+for action in actions_from_demo(demo["ik_targets"], demo["gripper_closed"]):
+    _, reward, _, _, info = env.step(action)
+print(f"expert's commands replayed through env.step: success {info['is_success']}, reward {reward}")
+PY
+"$HDRIL" dataset export "$DATA/test.h5" --format robomimic --overwrite \
+    --out "$DEMO_DIR/export/table_lift_test.hdf5"
+"$HDRIL" dataset export "$DATA/test.h5" --format lerobot --overwrite \
+    --out "$DEMO_DIR/export/table_lift_test_lerobot"
 
 echo "== done: outputs in $DEMO_DIR; comparison in $DEMO_DIR/reproduce/comparison.md"
 echo "dashboard: $DEMO_DIR/report/index.html"

@@ -87,6 +87,29 @@ CASES: list[Case] = [
     ("dataset", lambda d, t: ["dataset", "replay", str(d), "--demo", HUGE], "no demo"),
     ("dataset", lambda d, t: ["dataset", "replay", str(d), "--tolerance", "nan"], "--tolerance"),
     ("dataset", lambda d, t: ["dataset", "replay", str(t / "x.h5")], "no such file"),
+    ("dataset", lambda d, t: ["dataset", "export", str(d), "--out", str(t / "e")], "--format"),
+    (
+        "dataset",
+        lambda d, t: ["dataset", "export", str(d), "--format", "zarr", "--out", str(t / "e")],
+        "invalid choice",
+    ),
+    (
+        "dataset",
+        lambda d, t: ["dataset", "export", str(t / "x.h5"), "--format", "robomimic", "--out",
+                      str(t / "e.hdf5")],
+        "no such file",
+    ),  # fmt: skip
+    (
+        "dataset",
+        lambda d, t: ["dataset", "export", str(d), "--format", "robomimic", "--out", str(d)],
+        "the dataset itself",
+    ),
+    (
+        "dataset",
+        lambda d, t: ["dataset", "export", str(d), "--format", "lerobot", "--out", str(t / "e"),
+                      "--val-fraction", "1.5"],
+        "--val-fraction",
+    ),  # fmt: skip
     # pictures
     (
         "render",

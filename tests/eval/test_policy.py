@@ -90,3 +90,24 @@ def test_an_existing_output_is_never_overwritten(table_lift_test: Path, tmp_path
     with pytest.raises(HdrilError, match="not empty"):
         evaluate_policy(Frozen, table_lift_test, out, variant="bc_rnn", label="f")
     assert (out / "evaluation.json").read_text() == "{}"
+
+
+def test_a_policys_executed_errors_are_marked_and_never_best(
+    table_lift_test: Path, tmp_path: Path
+) -> None:
+    from hdril.report.tables import comparison_tables
+
+    out = tmp_path / "policy"
+    record = evaluate_policy(
+        lambda: ReplayExpert(table_lift_test), table_lift_test, out, variant="bc_rnn", label="p"
+    )
+    model = {k: v for k, v in record.items() if k != "errors_of"}
+    model |= {"label": "m", "variant": "ridge"}
+    model["errors"] = dict(record["errors"], mean_cm=[1.0] * 6, all_mean_cm=1.0)
+    runs = [results.load_run(out), results.parse_run(model, tmp_path / "m")]
+    table = comparison_tables(runs)[0]
+    policy_row, model_row = table.rows
+    assert policy_row.name.endswith(results.EXECUTED_MARK.strip())
+    assert not any(c.best for c in policy_row.cells if c is not None)  # 0.0 cm, yet not best
+    assert all(c.best for c in model_row.cells[:-1])
+    assert "executed (closed loop)" in results.comparison_table(runs)

@@ -69,15 +69,19 @@ class DatasetWriter:
         except FileExistsError:
             raise DatasetError(f"{path} already exists; refusing to overwrite it") from None
         except OSError as exc:
-            raise DatasetError(f"{path}: cannot create the file ({_reason(exc)})") from None
+            raise DatasetError(
+                f"{path}: cannot create the file ({write_error_reason(exc)})"
+            ) from None
         try:
             cls._lay_out(handle, meta)
         except BaseException as exc:
             # A half-made file would block the next run as "exists with a different ...".
-            _close_quietly(handle)
+            close_quietly(handle)
             path.unlink(missing_ok=True)
             if isinstance(exc, WRITE_ERRORS):
-                raise DatasetError(f"{path}: cannot write the file ({_reason(exc)})") from None
+                raise DatasetError(
+                    f"{path}: cannot write the file ({write_error_reason(exc)})"
+                ) from None
             raise
         return cls(path, handle, meta)
 
@@ -161,8 +165,9 @@ class DatasetWriter:
             self._file.flush()
         except WRITE_ERRORS as exc:
             self._failed = True
+            reason = write_error_reason(exc)
             raise WriteFailed(
-                f"{self.path}: writing demo {int(demo['index'])} failed ({_reason(exc)}); the "
+                f"{self.path}: writing demo {int(demo['index'])} failed ({reason}); the "
                 f"file keeps its {n} complete demos; free space and run the same command to "
                 "finish it"
             ) from None
@@ -222,7 +227,7 @@ class DatasetWriter:
 
     def _abandon(self) -> None:
         """Close after a failed write without HDF5 retrying it later, at interpreter exit."""
-        _close_quietly(self._file)
+        close_quietly(self._file)
 
     def _set_meta(self, **changes: int) -> None:
         self.meta = dataclasses.replace(self.meta, **changes)
@@ -236,7 +241,9 @@ class DatasetWriter:
         try:
             self._file.close()
         except WRITE_ERRORS as exc:
-            raise DatasetError(f"{self.path}: closing the file failed ({_reason(exc)})") from None
+            raise DatasetError(
+                f"{self.path}: closing the file failed ({write_error_reason(exc)})"
+            ) from None
 
     def __enter__(self) -> DatasetWriter:
         return self
@@ -250,7 +257,7 @@ class DatasetWriter:
         self.close()
 
 
-def _reason(exc: BaseException) -> str:
+def write_error_reason(exc: BaseException) -> str:
     """The useful part of an HDF5 error: 'No space left on device' rather than its whole dump."""
     text = str(exc)
     if "error message = '" in text:
@@ -261,7 +268,7 @@ def _reason(exc: BaseException) -> str:
     return text.splitlines()[0] if text else type(exc).__name__
 
 
-def _close_quietly(handle: h5py.File) -> None:
+def close_quietly(handle: h5py.File) -> None:
     """Close a file whose buffered writes failed: HDF5 retries each one as its objects are
     released and h5py prints every failure; the caller has reported the error once already."""
     previous = sys.unraisablehook

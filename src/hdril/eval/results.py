@@ -510,6 +510,15 @@ def _pct(rate: SuccessRate | None) -> str:
     return f"{100 * rate.rate:.0f} % [{100 * low:.0f}, {100 * high:.0f}] ({count})"
 
 
+EXECUTED_MARK = " †"
+
+
+def executed_errors(run: EvalRun) -> bool:
+    """Whether ``run``'s errors are of an executed trajectory (an outside policy acting in the
+    environment, ``hdril.eval.policy``) rather than of a model's prediction."""
+    return bool(run.raw.get("errors_of"))
+
+
 def comparison_table(runs: Sequence[EvalRun]) -> str:
     """The paper's table (error per primitive or phase, cm) with success rates, as Markdown."""
     measured = [r.errors for r in runs if r.errors is not None]
@@ -533,8 +542,14 @@ def comparison_table(runs: Sequence[EvalRun]) -> str:
             _pct(r.replanned),
             "—" if acc is None else f"{100 * acc:.1f} %",
         ]
-        rows.append([r.label, *cells])
-    return markdown_table(head, rows) + "\n"
+        rows.append([r.label + (EXECUTED_MARK if executed_errors(r) else ""), *cells])
+    note = ""
+    if any(executed_errors(r) for r in runs):
+        note = (
+            f"\n{EXECUTED_MARK} a policy acting in the environment: its errors are those of the "
+            "trajectory it executed (closed loop), not of a prediction.\n"
+        )
+    return markdown_table(head, rows) + "\n" + note
 
 
 def markdown_report(runs: Sequence[EvalRun]) -> str:

@@ -92,8 +92,8 @@ def compute_attention(
     unmatched: list[str] = []
     drawn: dict[Path, str] = {}  # HDR-IL and ResInt Multi rows share one dynamics checkpoint
     for name, run in zip(display_names(runs), runs):
-        if run.checkpoint is None:
-            continue
+        if run.checkpoint is None or run.raw.get("closed_loop_policy"):
+            continue  # the expert, and outside policies (another framework's checkpoint)
         if not run.checkpoint.is_file():
             notes.append(f"{name}: checkpoint {run.checkpoint} not found, no attention picture")
             continue

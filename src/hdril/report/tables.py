@@ -13,10 +13,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from hdril.eval.results import (
+    EXECUTED_MARK,
     EvalRun,
     SuccessRate,
     display_names,
     error_cell,
+    executed_errors,
     group_by_task,
     markdown_table,
 )
@@ -135,8 +137,14 @@ def _finite(value: tuple[float, float] | None) -> tuple[float, float] | None:
 
 
 def comparison_tables(runs: Sequence[EvalRun]) -> list[ComparisonTable]:
-    """One table per task (rows in the order given), best mean per column marked."""
-    names = dict(zip((id(r) for r in runs), display_names(runs)))
+    """One table per task (rows in the order given), best mean per column marked.
+
+    An outside policy's errors (of its executed trajectory, marked †) are shown but never
+    "best": they measure something other than a prediction's error."""
+    names = {
+        id(r): name + (EXECUTED_MARK if executed_errors(r) else "")
+        for r, name in zip(runs, display_names(runs))
+    }
     tables = []
     for task, members in group_by_task(runs).items():
         columns = _columns(members)
@@ -149,15 +157,14 @@ def comparison_tables(runs: Sequence[EvalRun]) -> list[ComparisonTable]:
             candidates = [
                 v[j][0]
                 for run, v in zip(members, values)
-                if v[j] is not None and not run.is_reference
+                if v[j] is not None and not run.is_reference and not executed_errors(run)
             ]
             best.append(min(candidates) if candidates else None)
         rows = []
         for run, vals in zip(members, values):
+            ranked = not run.is_reference and not executed_errors(run)
             cells = tuple(
-                None
-                if v is None
-                else Cell(v[0], v[1], best=(not run.is_reference and v[0] == best[j]))
+                None if v is None else Cell(v[0], v[1], best=(ranked and v[0] == best[j]))
                 for j, v in enumerate(vals)
             )
             rows.append(Row(names[id(run)], run, cells))
