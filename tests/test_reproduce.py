@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -66,6 +67,7 @@ def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatc
         extra_fit_args=("--trainer.max_epochs=2",),
         budgets={"gru_gru": "00:00:30:00", "planner": "00:00:05:00"},
         seeds=(0, 1, 2), baselines=("ridge", "nearest_multi"),
+        tune=4, tune_budget="00:00:02:00",
     )  # fmt: skip
     bare = ReproduceRequest("table_lift", "small", tmp_path / "o", baselines=())
     seen: list[ReproduceRequest] = []
@@ -74,6 +76,48 @@ def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatc
         assert hdril(shlex.split(made.command_line())[1:]) == 0
     assert seen == [request, bare]
     assert "--no-baselines" in bare.command_line() and "--seeds" not in bare.command_line()
+
+
+def test_tuning_gives_each_family_its_own_recipe_overlay(tmp_path: Path) -> None:
+    request = ReproduceRequest(
+        "table_lift", "paper", tmp_path, conf_dir=CONF, tune=6,
+        variants=("gru_gru", "resint", "resint_multi", "int_multi"),
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    assert run.families() == ["single", "multi", "planner"]
+    for name, family in [
+        ("gru_gru", "single"), ("resint", "single"), ("resint_multi", "multi"),
+        ("int_multi", "multi"), ("planner", "planner"),
+    ]:  # fmt: skip
+        args = run.fit_args(name)
+        overlays = [args[i + 1] for i, a in enumerate(args) if a == "-c"]
+        # after the variant's own config and the scale's profile, so the tuned values win
+        assert overlays[-1] == str(tmp_path / "tuned" / f"{family}.yaml")
+        assert len(overlays) == 3
+    assert "tuned" not in " ".join(run.fit_args("ridge"))  # closed-form: nothing to tune
+    untuned = Reproduction(dataclasses.replace(request, tune=None))
+    assert "tuned" not in " ".join(untuned.fit_args("gru_gru"))
+    assert untuned.total_steps == run.total_steps - 3  # one tuning step per family
+
+
+def test_tuning_storage_is_never_echoed(tmp_path: Path) -> None:
+    url = "postgresql+psycopg://user:secret@db.example/hdril"
+    request = ReproduceRequest("table_lift", "small", tmp_path, tune=2, tune_storage=url)
+    assert "secret" not in request.command_line() and "--tune-storage" in request.command_line()
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"tune": 0}, "--tune must be between 1"),
+        ({"tune": 2, "tune_budget": "5 minutes"}, "--tune-budget 5 minutes"),
+        ({"tune": 2, "tune_budget": "00:00:00:00"}, "positive DD:HH:MM:SS"),
+        ({"tune_budget": "00:00:05:00"}, "need --tune"),
+    ],
+)
+def test_bad_tuning_options_are_named(tmp_path: Path, fields: dict, message: str) -> None:
+    with pytest.raises(HdrilError, match=message):
+        ReproduceRequest("table_lift", "small", tmp_path, **fields).check()
 
 
 def test_baselines_are_fitted_once_without_overlay_or_budget(tmp_path: Path) -> None:
@@ -204,3 +248,24 @@ def test_small_scale_end_to_end_and_resume(tmp_path: Path, capsys) -> None:
     assert hdril(args) == 0
     said = capsys.readouterr().out
     assert said.count("already trained") == 6 and "evaluate:" not in said
+
+
+@pytest.mark.slow
+def test_small_scale_tuning_gives_every_fit_its_familys_recipe(tmp_path: Path) -> None:
+    import yaml
+
+    out = tmp_path / "tuned"
+    args = [
+        "reproduce", "--task", "table_lift", "--scale", "small", "--out", str(out),
+        "--variants", "gru_gru", "resint_multi", "--no-baselines", "--samples", "1",
+        "--gifs", "0", "--jobs", "1", "--workers", "1", "--tune", "1",
+        "--tune-budget", "00:00:00:05",
+    ]  # fmt: skip
+    assert hdril(args) == 0
+    for name, family in (("gru_gru", "single"), ("resint_multi", "multi"), ("planner", "planner")):
+        recipe = yaml.safe_load((out / "tuned" / f"{family}.yaml").read_text())
+        used = yaml.safe_load((out / f"runs/table_lift/{name}/seed0/config.yaml").read_text())
+        for key, value in recipe["model"]["init_args"].items():
+            assert used["model"]["init_args"][key] == value, (name, key)
+        assert used["data"]["batch_size"] == recipe["data"]["batch_size"]
+    assert "hdril sweep run" in (out / "comparison.md").read_text()

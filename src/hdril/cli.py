@@ -343,6 +343,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         samples=args.samples,
         gifs=args.gifs,
         extra_fit_args=tuple(args.fit_arg),
+        tune=args.tune,
+        tune_budget=args.tune_budget,
+        tune_storage=args.tune_storage,
         budgets=budgets,
         seeds=tuple(args.seeds) if args.seeds is not None else None,
         baselines=() if args.no_baselines else (tuple(args.baselines) if args.baselines else None),
@@ -635,6 +638,24 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="NAME=DD:HH:MM:SS",
         help="training time of one model (planner, a variant), overriding the scale's",
+    )
+    rp.add_argument(
+        "--tune",
+        type=int,
+        metavar="TRIALS",
+        help="first tune each family's recipe (single, Multi, planner): an Optuna study of "
+        "TRIALS trials over sweeps/<task>/recipe/<family>.yaml; its best values go into every "
+        "fit of that family",
+    )
+    rp.add_argument(
+        "--tune-budget",
+        metavar="DD:HH:MM:SS",
+        help="training time of one tuning trial (default: the scale's)",
+    )
+    rp.add_argument(
+        "--tune-storage",
+        help="Optuna storage of the studies, e.g. a PostgreSQL URL shared by several machines "
+        "(default: <out>/tuning/optuna.db)",
     )
     rp.set_defaults(func=cmd_reproduce)
     return parser

@@ -55,6 +55,15 @@ from hdril.models.catalog import (
     learned_names,
 )
 from hdril.resources import conf_dir as find_conf_dir
+from hdril.resources import resolve_shipped
+
+TUNED_FAMILIES = ("single", "multi", PLANNER)  # learned families, each with its own recipe
+
+
+def _is_duration(text: str) -> bool:
+    """A positive ``DD:HH:MM:SS`` (Lightning's ``trainer.max_time`` string form)."""
+    parts = text.split(":")
+    return len(parts) == 4 and all(p.isdigit() for p in parts) and any(map(int, parts))
 
 
 @dataclass(frozen=True)
@@ -67,6 +76,7 @@ class Scale:
     planner_profile: str  # overlay of the planner's config
     budgets: dict[str, str] = field(default_factory=dict)  # name -> trainer.max_time
     default_budget: str | None = None
+    tune_budget: str = "00:00:01:00"  # trainer.max_time of one ``--tune`` trial
 
 
 SCALES = {
@@ -75,6 +85,7 @@ SCALES = {
         {"table_lift": 10, "peg_in_hole": 4},
         "scale/small.yaml",
         "scale/small.yaml",
+        tune_budget="00:00:00:15",
     ),
     "demo": Scale(
         {"table_lift": 800, "peg_in_hole": 200},
@@ -84,6 +95,7 @@ SCALES = {
         # 1,000 steps per model (conf/scale/demo.yaml); the times are caps for a busy machine
         budgets={PLANNER: "00:00:00:40"},
         default_budget="00:00:05:00",
+        tune_budget="00:00:01:00",
     ),
     "paper": Scale(
         {"table_lift": 2500, "peg_in_hole": 4700},
@@ -93,6 +105,7 @@ SCALES = {
         # the issue's goal: HDR-IL's dynamics models in 30 minutes; the other rows get less
         budgets={"resint_multi": "00:00:30:00", PLANNER: "00:00:08:00"},
         default_budget="00:00:10:00",
+        tune_budget="00:00:05:00",
     ),
 }
 
@@ -114,6 +127,9 @@ class ReproduceRequest:
     budgets: dict[str, str] = field(default_factory=dict)  # overrides of the scale's budgets
     seeds: tuple[int, ...] | None = None  # training seeds; None: just ``seed``
     baselines: tuple[str, ...] | None = None  # None: BASELINE_ROWS with a config; (): none
+    tune: int | None = None  # trials of each family's recipe study; None: no tuning
+    tune_budget: str | None = None  # one trial's trainer.max_time; None: the scale's
+    tune_storage: str | None = None  # the studies' storage; None: <out>/tuning/optuna.db
 
     @property
     def train_seeds(self) -> tuple[int, ...]:
@@ -137,6 +153,12 @@ class ReproduceRequest:
             args += ["--seeds", *(str(s) for s in self.seeds)]
         if self.baselines is not None:
             args += ["--baselines", *self.baselines] if self.baselines else ["--no-baselines"]
+        if self.tune is not None:
+            args += ["--tune", str(self.tune)]
+            if self.tune_budget is not None:
+                args += ["--tune-budget", self.tune_budget]
+            if self.tune_storage is not None:
+                args += ["--tune-storage", "<storage>"]  # may hold a password: never echoed
         return shlex.join(args)
 
     def check(self) -> None:
@@ -158,9 +180,14 @@ class ReproduceRequest:
         if self.task not in scale.train_demos:
             raise HdrilError(f"--task must be one of {sorted(scale.train_demos)}, got {self.task}")
         for name, budget in self.budgets.items():
-            parts = budget.split(":")
-            if len(parts) != 4 or not all(p.isdigit() for p in parts) or not any(map(int, parts)):
+            if not _is_duration(budget):
                 raise HdrilError(f"--budget {name}={budget}: expected a positive DD:HH:MM:SS")
+        if self.tune is not None and not 1 <= self.tune <= 10_000:
+            raise HdrilError(f"--tune must be between 1 and 10000 trials, got {self.tune}")
+        if self.tune_budget is not None and not _is_duration(self.tune_budget):
+            raise HdrilError(f"--tune-budget {self.tune_budget}: expected a positive DD:HH:MM:SS")
+        if self.tune is None and (self.tune_budget or self.tune_storage):
+            raise HdrilError("--tune-budget and --tune-storage need --tune TRIALS")
             if name != PLANNER and name not in learned_names():
                 raise HdrilError(
                     f"--budget {name}=...: no such model; one of {PLANNER}, "
@@ -267,7 +294,8 @@ class Reproduction:
         self.variants = available_variants(self.conf, request.task, request.variants)
         self.baselines = available_baselines(self.conf, request.task, request.baselines)
         self.commands: list[str] = []
-        self.total_steps = 2 + len(self.fits()) + len(self.evaluations())
+        tuning = 0 if request.tune is None else len(self.families())
+        self.total_steps = 2 + tuning + len(self.fits()) + len(self.evaluations())
 
     def _done(self, label: str) -> None:
         with self._lock:
@@ -306,6 +334,65 @@ class Reproduction:
             _run(cmd, self.out / "logs" / f"generate_{split}.log", threads=1)
             self._done(f"data {split}")
 
+    # -- tuning ------------------------------------------------------------------------------
+    def families(self) -> list[str]:
+        """The learned families of this run (single, multi, planner), each tuned once."""
+        found: list[str] = []
+        for name in [*self.variants, PLANNER]:
+            row = entry(name)
+            if row is not None and row.family in TUNED_FAMILIES and row.family not in found:
+                found.append(row.family)
+        return found
+
+    def family_of(self, name: str) -> str | None:
+        row = entry(name)
+        return row.family if row is not None and row.family in TUNED_FAMILIES else None
+
+    def tuned_config(self, family: str) -> Path:
+        """The best recipe trial's values of ``family``, an overlay for each of its fits."""
+        return self.out / "tuned" / f"{family}.yaml"
+
+    def study_name(self, family: str) -> str:
+        req = self.request
+        return f"{req.task}-recipe-{family}-{req.scale}-data{req.seed}"
+
+    def tune(self) -> None:
+        """One Optuna study per family over ``sweeps/<task>/recipe/<family>.yaml``: the same
+        trial count and per-trial budget for each, on the run's data and scale profile; the
+        best trial's values become ``tuned/<family>.yaml``. Resumes: a study already holding
+        its trials only re-exports its best."""
+        req = self.request
+        if req.tune is None:
+            return
+        storage = req.tune_storage or f"sqlite:///{(self.out / 'tuning' / 'optuna.db').resolve()}"
+        shown = "<storage>" if req.tune_storage else storage
+        budget = req.tune_budget or self.scale.tune_budget
+        threads = max(1, (os.cpu_count() or 1) // req.jobs)
+        for family in self.families():
+            space = resolve_shipped(f"sweeps/{req.task}/recipe/{family}.yaml")
+            profile = self.scale.planner_profile if family == PLANNER else self.scale.profile
+            common = ["--storage", storage, "--study", self.study_name(family)]
+            run = [
+                "sweep", "run", str(space), "--trials", str(req.tune),
+                "--workers", str(req.jobs), "--threads", str(threads), *common,
+                "--run-root", str(self.out / "tuning"),
+                "-c", str(self.conf / profile),
+                "--set", f"data.train_path={self.train_path}",
+                "--set", f"data.test_path={self.test_path}",
+                "--set", f"trainer.max_time={budget}",
+            ]  # fmt: skip
+            best = ["sweep", "best", *common, "--params-only", "--overwrite"]
+            best += ["--out", str(self.tuned_config(family))]
+            for cmd in (run, best):
+                self.commands.append(
+                    shlex.join(["hdril", *(shown if a == storage else a for a in cmd)])
+                )
+            self.say(f"tune: {family}, {req.tune} trials of {budget} ({space})")
+            log = self.out / "logs" / f"tune_{family}.log"
+            _run(_hdril(*run), log, threads=threads)
+            _run(_hdril(*best), log, threads=1)
+            self._done(f"tune {family}")
+
     # -- training ------------------------------------------------------------------------------
     def is_baseline(self, name: str) -> bool:
         return name in self.baselines
@@ -325,6 +412,9 @@ class Reproduction:
         else:
             profile = self.scale.planner_profile if name == PLANNER else self.scale.profile
             args += ["-c", str(self.conf / profile)]
+            family = self.family_of(name)
+            if req.tune is not None and family is not None:
+                args += ["-c", str(self.tuned_config(family))]
             budget = (
                 req.budgets.get(name) or self.scale.budgets.get(name) or self.scale.default_budget
             )
@@ -448,6 +538,7 @@ class Reproduction:
         started = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
         self.generate()
+        self.tune()
         self.train()
         units = self.evaluate_units()
         from hdril.eval.seeds import SeedResult, aggregate, seed_table

@@ -83,6 +83,21 @@ def test_export_writes_base_with_best_values(
         export_best(study, tmp_path / "other.yaml", number=4)
 
 
+def test_params_only_export_is_an_overlay_of_the_searched_values(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(ROOT)  # the overlay is checked on top of the study's base config
+    study = _study(tmp_path)
+    out = export_best(study, tmp_path / "recipe.yaml", params_only=True)
+    text = out.read_text()
+    assert yaml.safe_load(text) == {
+        "model": {"init_args": {k.rsplit(".", 1)[1]: v for k, v in study.best_params.items()}}
+    }
+    assert "hdril fit -c conf/table_lift/gru_gru.yaml -c" in text  # how to use it, in its header
+    with pytest.raises(HdrilError, match="exists"):
+        export_best(study, out, params_only=True)
+
+
 def _get(app: Any, path: str) -> Any:
     environ: dict[str, Any] = {"PATH_INFO": path, "REQUEST_METHOD": "GET"}
     wsgiref.util.setup_testing_defaults(environ)

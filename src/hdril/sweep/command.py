@@ -75,6 +75,11 @@ def add_sweep_parser(sub: Any) -> None:
     )
     best.add_argument("--trial", type=int, help="export this complete trial instead of the best")
     best.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    best.add_argument(
+        "--params-only",
+        action="store_true",
+        help="write only the searched values, an overlay for -c after any model's config",
+    )
     best.set_defaults(func=cmd_sweep_best)
 
     summary = ssub.add_parser("summary", help="best value, trial counts, parameter importances")
@@ -145,7 +150,9 @@ def cmd_sweep_best(args: argparse.Namespace) -> int:
         args.out, "--out", overwrite=True, suffixes=(".yaml", ".yml")
     )  # exists: below
     study = _load(args)
-    out = export_best(study, args.out, number=args.trial, overwrite=args.overwrite)
+    out = export_best(
+        study, args.out, number=args.trial, overwrite=args.overwrite, params_only=args.params_only
+    )
     print(
         f"{out}: wrote trial {args.trial if args.trial is not None else study.best_trial.number}"
         f" of study {study.study_name}; train it with: hdril fit -c {out}"

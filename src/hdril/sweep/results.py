@@ -49,27 +49,38 @@ def _set_key(config: dict[str, Any], key: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
-def best_config(study: Study, trial: FrozenTrial) -> tuple[dict[str, Any], str]:
-    """(config, header comment) of ``trial``: the study's base config with its values."""
+def best_config(
+    study: Study, trial: FrozenTrial, params_only: bool = False
+) -> tuple[dict[str, Any], str]:
+    """(config, header comment) of ``trial``: the study's base config with its values, or, with
+    ``params_only``, the searched values alone (an overlay for ``-c`` after another config)."""
     import yaml
 
     space = study.user_attrs.get(S.SPACE_ATTR)
     if not space:
         raise HdrilError(f"study {study.study_name!r} was not made by hdril sweep")
-    text = study.user_attrs.get(S.BASE_TEXT_ATTR)
-    if text is None:
-        base = Path(space["base"])
-        if not base.is_file():
-            raise HdrilError(f"the study's base config {base} is not here and not stored")
-        text = base.read_text()
-    config = yaml.safe_load(text) or {}
+    config: dict[str, Any] = {}
+    if not params_only:
+        text = study.user_attrs.get(S.BASE_TEXT_ATTR)
+        if text is None:
+            base = Path(space["base"])
+            if not base.is_file():
+                raise HdrilError(f"the study's base config {base} is not here and not stored")
+            text = base.read_text()
+        config = yaml.safe_load(text) or {}
     for key, value in trial.params.items():
+        if params_only and key.startswith("model.") and not key.startswith("model.init_args."):
+            key = "model.init_args." + key[len("model.") :]  # an overlay names the full key
         _set_key(config, key, value)
     direction = study.direction.name.lower()
     lines = [
         f"Best trial of study {study.study_name} ({direction} {space['metric']}):",
         f"trial {trial.number}, {space['metric']} = {trial.value:.6g}.",
-        f"Base: {space['base']}, with the searched values:",
+        (
+            "Only the searched values (an overlay: hdril fit -c MODEL.yaml -c THIS):"
+            if params_only
+            else f"Base: {space['base']}, with the searched values:"
+        ),
         *[f"  {k}: {v!r}" for k, v in trial.params.items()],
         "Search-only settings (trial_configs, trial_args, --set) are not included.",
     ]
@@ -78,8 +89,15 @@ def best_config(study: Study, trial: FrozenTrial) -> tuple[dict[str, Any], str]:
     return config, "".join(f"# {line}\n" for line in lines)
 
 
-def export_best(study: Study, out: str | Path, number: int | None = None, overwrite: bool = False):
-    """Write the best (or ``number``) trial as a config ``hdril fit -c OUT`` accepts."""
+def export_best(
+    study: Study,
+    out: str | Path,
+    number: int | None = None,
+    overwrite: bool = False,
+    params_only: bool = False,
+) -> Path:
+    """Write the best (or ``number``) trial as a config ``hdril fit -c OUT`` accepts, or with
+    ``params_only`` as an overlay of its searched values, checked on top of the study's base."""
     import yaml
 
     from hdril.sweep.space import parse_fit_args
@@ -88,14 +106,16 @@ def export_best(study: Study, out: str | Path, number: int | None = None, overwr
     if out.exists() and not overwrite:
         raise HdrilError(f"{out} exists; pass --overwrite to replace it")
     trial = best_trial(study, number)
-    config, header = best_config(study, trial)
-    header += f"# Train: hdril fit -c {out}\n"
+    config, header = best_config(study, trial, params_only)
+    base = study.user_attrs[S.SPACE_ATTR]["base"]
+    header += f"# Train: hdril fit -c {base + ' -c ' if params_only else ''}{out}\n"
     body = yaml.safe_dump(config, sort_keys=False, default_flow_style=False)
     out.parent.mkdir(parents=True, exist_ok=True)
     scratch = out.with_name(f".{out.name}.{os.getpid()}.tmp.yaml")
     scratch.write_text(header + body)
     try:
-        problem = parse_fit_args(["-c", str(scratch)])
+        checked = ["-c", base, "-c", str(scratch)] if params_only else ["-c", str(scratch)]
+        problem = parse_fit_args(checked) if not params_only or Path(base).is_file() else None
         if problem:
             raise HdrilError(f"the exported config would not be accepted by hdril fit: {problem}")
         os.replace(scratch, out)
