@@ -95,10 +95,12 @@ CASES: list[Case] = [
     ),
     (
         "dataset",
-        lambda d, t: ["dataset", "export", str(t / "x.h5"), "--format", "robomimic", "--out",
-                      str(t / "e.hdf5")],
+        lambda d, t: [
+            *("dataset", "export", str(t / "x.h5"), "--format", "robomimic"),
+            *("--out", str(t / "e.hdf5")),
+        ],
         "no such file",
-    ),  # fmt: skip
+    ),
     (
         "dataset",
         lambda d, t: ["dataset", "export", str(d), "--format", "robomimic", "--out", str(d)],
@@ -106,10 +108,12 @@ CASES: list[Case] = [
     ),
     (
         "dataset",
-        lambda d, t: ["dataset", "export", str(d), "--format", "lerobot", "--out", str(t / "e"),
-                      "--val-fraction", "1.5"],
+        lambda d, t: [
+            *("dataset", "export", str(d), "--format", "lerobot", "--out", str(t / "e")),
+            *("--val-fraction", "1.5"),
+        ],
         "--val-fraction",
-    ),  # fmt: skip
+    ),
     # pictures
     (
         "render",
@@ -273,6 +277,9 @@ CASES: list[Case] = [
     ("reproduce", _repro("--data-dir", "/sys/d"), "/sys"),
     ("reproduce", _repro("--budget", "gru_gru=1"), "--budget"),
     ("reproduce", _repro("--budget", "nosuch=00:00:01:00"), "no such model"),
+    ("reproduce", _repro("--tune", "0"), "--tune must be between"),
+    ("reproduce", _repro("--tune", "2", "--tune-budget", "soon"), "--tune-budget soon"),
+    ("reproduce", _repro("--tune-budget", "00:00:01:00"), "need --tune"),
     ("reproduce", _repro("--variants", "transformer"), "invalid choice: 'transformer'"),
     ("reproduce", lambda d, t: _repro("--conf-dir", str(t / "none"))(d, t), "--conf-dir"),
     # training (LightningCLI)

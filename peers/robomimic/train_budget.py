@@ -95,7 +95,7 @@ def main() -> None:
         "checkpoint": None if checkpoint is None else str(checkpoint),
         "config": str(config_path),
         "log": str(log_path),
-        "command": shlex.join(command),
+        "command": shlex.join([str(PEER_PYTHON.relative_to(ROOT)), *command[1:]]),
     }
     (args.output_dir / f"{args.name}.training.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))

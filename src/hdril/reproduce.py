@@ -182,17 +182,17 @@ class ReproduceRequest:
         for name, budget in self.budgets.items():
             if not _is_duration(budget):
                 raise HdrilError(f"--budget {name}={budget}: expected a positive DD:HH:MM:SS")
+            if name != PLANNER and name not in learned_names():
+                raise HdrilError(
+                    f"--budget {name}=...: no such model; one of {PLANNER}, "
+                    f"{', '.join(learned_names())}"
+                )
         if self.tune is not None and not 1 <= self.tune <= 10_000:
             raise HdrilError(f"--tune must be between 1 and 10000 trials, got {self.tune}")
         if self.tune_budget is not None and not _is_duration(self.tune_budget):
             raise HdrilError(f"--tune-budget {self.tune_budget}: expected a positive DD:HH:MM:SS")
         if self.tune is None and (self.tune_budget or self.tune_storage):
             raise HdrilError("--tune-budget and --tune-storage need --tune TRIALS")
-            if name != PLANNER and name not in learned_names():
-                raise HdrilError(
-                    f"--budget {name}=...: no such model; one of {PLANNER}, "
-                    f"{', '.join(learned_names())}"
-                )
         if self.variants:
             unknown = [v for v in self.variants if v not in learned_names()]
             if unknown:

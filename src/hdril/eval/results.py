@@ -427,7 +427,9 @@ def parse_run(data: Any, path: Path, study: str | None = None, where: str | None
 def package_versions() -> dict[str, str]:
     """The versions an evaluation records (``versions``): what produced its numbers."""
     out = {}
-    for package in ("hdril", "torch", "lightning", "torch-geometric", "pybullet", "numpy"):
+    for package in (
+        "hdril", "torch", "lightning", "torch-geometric", "pybullet", "gymnasium", "numpy",
+    ):  # fmt: skip
         try:
             out[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
