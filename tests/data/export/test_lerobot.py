@@ -14,11 +14,11 @@ import pyarrow.parquet as pq
 import pytest
 
 from hdril.data.export import lerobot
-from hdril.data.export.demos import ExportDemo, ExportInfo, read_export
+from hdril.data.export.demos import ExportDemo, ExportInfo
 from hdril.data.export.lerobot import task_string, write_lerobot
 from hdril.errors import HdrilError
+from tests.data.export.conftest import VAL_FRACTION
 
-VAL_FRACTION = 0.25
 STAT_KEYS = ("min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99")
 FRAME_KEYS = (
     "observation.state",
@@ -33,13 +33,6 @@ FRAME_KEYS = (
     "index",
     "task_index",
 )
-
-
-@pytest.fixture(scope="module")
-def source(table_lift_train: Path) -> tuple[ExportInfo, list[ExportDemo]]:
-    """The 8 session demos as the format-free export reads them (2 of them valid)."""
-    info, demos = read_export(table_lift_train, val_fraction=VAL_FRACTION, split_seed=0)
-    return info, list(demos)
 
 
 @pytest.fixture(scope="module")

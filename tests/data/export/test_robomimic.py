@@ -19,15 +19,13 @@ from hdril.data.export.demos import ExportDemo, ExportInfo, read_export
 from hdril.data.export.robomimic import write_robomimic
 from hdril.data.split import split_demos
 from hdril.errors import HdrilError, WriteFailed
-
-VAL_FRACTION = 0.25
+from tests.data.export.conftest import VAL_FRACTION
 
 
 @pytest.fixture(scope="module")
-def exported(table_lift_train: Path) -> tuple[ExportInfo, list[ExportDemo]]:
-    """The 8-demo training file as export rows (2 of them validation), read once."""
-    info, demos = read_export(table_lift_train, val_fraction=VAL_FRACTION, split_seed=0)
-    return info, list(demos)
+def exported(source: tuple[ExportInfo, list[ExportDemo]]) -> tuple[ExportInfo, list[ExportDemo]]:
+    """The 8-demo training file as export rows (2 of them validation)."""
+    return source
 
 
 @pytest.fixture(scope="module")
