@@ -8,7 +8,9 @@ size and threads, it runs Lightning ``fit`` for a few batches per path, the two 
 ``--repeats`` times so that load from other processes hits both alike, and reports medians:
 
 * train demos/s (a demo is one sequence, or one demo's set of per-primitive windows for Multi;
-  the first batch of each fit pays for warm-up and is not timed);
+  the first ``--warmup`` batches of each fit are not timed: the bfloat16 path builds a matmul
+  kernel for each new shape, and a Multi batch's padded window lengths vary, so its first few
+  batches ran up to 1.6x slower than its steady state);
 * validation demos/s: the free-running rollout without gradients (planner: its boundary
   decisions), as ``hdril evaluate`` and the validation metric use it, median of 3 after a
   warm-up;
@@ -17,7 +19,7 @@ size and threads, it runs Lightning ``fit`` for a few batches per path, the two 
 
 The load average before and after is printed: on a shared machine only the ratios mean much.
 
-    .venv/bin/python bench/training.py --data /tmp/m/train.h5 --repeats 3 --batches 3
+    .venv/bin/python bench/training.py --data train.h5 --batch-size 64 --warmup 6 --batches 4
 
 It needs a dataset file; make one with ``hdril generate --task table_lift --split train ...``.
 """
@@ -51,20 +53,26 @@ VARIANTS = (
     "resint_multi",
     "planner",
 )
-REFERENCE = {"decoder_kernel": "modules", "compute_dtype": "float32", "batch_sub_models": False}
-PLANNER_REFERENCE = {"kernel": "modules", "compute_dtype": "float32"}
+REFERENCE = {
+    "decoder_kernel": "modules",
+    "compute_dtype": "float32",
+    "batch_sub_models": False,
+    "adam_impl": "default",
+}
+PLANNER_REFERENCE = {"kernel": "modules", "compute_dtype": "float32", "adam_impl": "default"}
 
 
 class _Timer(L.Callback):
-    """Wall time of the training batches after the first (which pays for warm-up)."""
+    """Wall time of the training batches after the first ``warmup``."""
 
-    def __init__(self) -> None:
+    def __init__(self, warmup: int) -> None:
+        self.warmup = warmup
         self.start: float | None = None
         self.end: float | None = None
         self.batches = 0
 
     def on_train_batch_start(self, trainer: L.Trainer, *args: Any) -> None:
-        if trainer.fit_loop.epoch_loop.batch_idx == 1:
+        if trainer.fit_loop.epoch_loop.batch_idx == self.warmup:
             self.start = time.perf_counter()
 
     def on_train_batch_end(self, trainer: L.Trainer, *args: Any) -> None:
@@ -89,12 +97,12 @@ def _parse_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def _train_rate(
-    model: L.LightningModule, dm: DemoDataModule, batches: int, clip: float | None
+    model: L.LightningModule, dm: DemoDataModule, warmup: int, batches: int, clip: float | None
 ) -> float:
-    timer = _Timer()
+    timer = _Timer(warmup)
     trainer = L.Trainer(
         max_epochs=1,
-        limit_train_batches=batches + 1,
+        limit_train_batches=warmup + batches,
         limit_val_batches=0,
         logger=False,
         enable_checkpointing=False,
@@ -141,6 +149,7 @@ def bench_variant(
     task: str,
     variant: str,
     data: Path,
+    warmup: int,
     batches: int,
     batch_size: int,
     repeats: int,
@@ -167,7 +176,7 @@ def bench_variant(
             model = cls(data=dm.spec_dict, **options)
             if repeat == 0:
                 losses[path] = _loss(model, batch)  # same seed: the same weights in both paths
-            rates[path]["train"].append(_train_rate(model, dm, batches, clip))
+            rates[path]["train"].append(_train_rate(model, dm, warmup, batches, clip))
             rates[path]["val"].append(_validation_rate(model, batch["states"], dm.spec.observed))
     params = sum(p.numel() for p in model.parameters())
     result = {"params": float(params), "loss_old": losses["old"], "loss_new": losses["new"]}
@@ -182,6 +191,7 @@ def main() -> None:
     parser.add_argument("--data", type=Path, required=True, help="a training dataset file")
     parser.add_argument("--task", default="table_lift")
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS))
+    parser.add_argument("--warmup", type=int, default=1, help="untimed batches per fit first")
     parser.add_argument("--batches", type=int, default=3, help="timed batches per fit")
     parser.add_argument("--batch-size", type=int, default=32)
     parser.add_argument("--repeats", type=int, default=3)
@@ -198,7 +208,8 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     load = os.getloadavg()
     print(
-        f"# {args.task}, batch {args.batch_size}, {args.batches} timed batches x {args.repeats} "
+        f"# {args.task}, batch {args.batch_size}, {args.warmup} untimed + {args.batches} timed "
+        f"batches x {args.repeats} "
         f"interleaved runs per path (median), {args.threads} thread(s), {os.cpu_count()} CPUs; "
         f"new path: {new or 'config as shipped'}; load average {load[0]:.1f} / {load[1]:.1f}"
     )
@@ -209,7 +220,14 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for variant in args.variants:
         r = bench_variant(
-            args.task, variant, args.data, args.batches, args.batch_size, args.repeats, new
+            args.task,
+            variant,
+            args.data,
+            args.warmup,
+            args.batches,
+            args.batch_size,
+            args.repeats,
+            new,
         )
         diff = abs(r["loss_new"] - r["loss_old"]) / max(abs(r["loss_old"]), 1e-12)
         print(

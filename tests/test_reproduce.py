@@ -44,7 +44,7 @@ def test_plan_of_a_paper_scale_run(tmp_path: Path) -> None:
         "-c",
         str(CONF / "scale/paper.yaml"),
     ]
-    assert args[args.index("--trainer.max_time") + 1] == "00:00:30:00"
+    assert args[args.index("--trainer.max_time") + 1] == "00:00:10:00"
     planner = run.fit_args("planner")
     assert str(CONF / "scale/paper_planner.yaml") in planner
     gru = run.fit_args("gru_gru")
@@ -100,6 +100,33 @@ def test_tuning_gives_each_family_its_own_recipe_overlay(tmp_path: Path) -> None
     assert untuned.total_steps == run.total_steps - 3  # one tuning step per family
 
 
+@pytest.mark.parametrize(("tune_workers", "workers"), [(None, 1), (2, 2)])
+def test_tuning_workers_default_to_jobs_and_split_the_cores(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, tune_workers: int | None, workers: int
+) -> None:
+    import hdril.reproduce as R
+
+    commands: list[list[str]] = []
+    monkeypatch.setattr(R, "_run", lambda cmd, log, threads: commands.append(cmd))
+    monkeypatch.setattr(R.os, "cpu_count", lambda: 4)
+    monkeypatch.chdir(tmp_path)
+    request = ReproduceRequest(
+        "table_lift", "paper", Path("out"), conf_dir=CONF, tune=3, jobs=1, tune_workers=tune_workers
+    )
+    run = Reproduction(request, say=lambda _: None)
+    run.tune()
+    runs = [c for c in commands if "run" in c and "--trials" in c]
+    assert len(runs) == 3  # one study per family
+    for cmd in runs:
+        assert cmd[cmd.index("--workers") + 1] == str(workers)
+        assert cmd[cmd.index("--threads") + 1] == str(4 // workers)
+    assert ("--tune-workers" in request.command_line()) is (tune_workers is not None)
+    # run with the database's absolute path; recorded with the path as --out gave it
+    assert commands[0][commands[0].index("--storage") + 1].startswith(f"sqlite:///{tmp_path}")
+    assert "--storage sqlite:///out/tuning/optuna.db" in run.commands[0]
+    assert str(tmp_path) not in " ".join(run.commands)
+
+
 def test_tuning_storage_is_never_echoed(tmp_path: Path) -> None:
     url = "postgresql+psycopg://user:secret@db.example/hdril"
     request = ReproduceRequest("table_lift", "small", tmp_path, tune=2, tune_storage=url)
@@ -113,6 +140,8 @@ def test_tuning_storage_is_never_echoed(tmp_path: Path) -> None:
         ({"tune": 2, "tune_budget": "5 minutes"}, "--tune-budget 5 minutes"),
         ({"tune": 2, "tune_budget": "00:00:00:00"}, "positive DD:HH:MM:SS"),
         ({"tune_budget": "00:00:05:00"}, "need --tune"),
+        ({"tune_workers": 2}, "need --tune"),
+        ({"tune": 2, "tune_workers": 0}, "--tune-workers must be between 1"),
     ],
 )
 def test_bad_tuning_options_are_named(tmp_path: Path, fields: dict, message: str) -> None:

@@ -346,6 +346,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         tune=args.tune,
         tune_budget=args.tune_budget,
         tune_storage=args.tune_storage,
+        tune_workers=args.tune_workers,
         budgets=budgets,
         seeds=tuple(args.seeds) if args.seeds is not None else None,
         baselines=() if args.no_baselines else (tuple(args.baselines) if args.baselines else None),
@@ -656,6 +657,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--tune-storage",
         help="Optuna storage of the studies, e.g. a PostgreSQL URL shared by several machines "
         "(default: <out>/tuning/optuna.db)",
+    )
+    rp.add_argument(
+        "--tune-workers",
+        type=int,
+        metavar="N",
+        help="trials run at once, each with cores / N threads (default: --jobs); e.g. "
+        "--tune-workers 2 --jobs 1 tunes on two one-thread workers and then trains one model at "
+        "a time on the whole machine",
     )
     rp.set_defaults(func=cmd_reproduce)
     return parser

@@ -102,8 +102,9 @@ SCALES = {
         {"table_lift": 127, "peg_in_hole": 281},
         "scale/paper.yaml",
         "scale/paper_planner.yaml",
-        # the issue's goal: HDR-IL's dynamics models in 30 minutes; the other rows get less
-        budgets={"resint_multi": "00:00:30:00", PLANNER: "00:00:08:00"},
+        # Every dynamics row the same 10 minutes of the whole machine (the fair protocol); in
+        # that HDR-IL's dynamics reached 1.17 cm on the bfloat16 path (BENCHMARKS.md)
+        budgets={PLANNER: "00:00:08:00"},
         default_budget="00:00:10:00",
         tune_budget="00:00:05:00",
     ),
@@ -130,6 +131,7 @@ class ReproduceRequest:
     tune: int | None = None  # trials of each family's recipe study; None: no tuning
     tune_budget: str | None = None  # one trial's trainer.max_time; None: the scale's
     tune_storage: str | None = None  # the studies' storage; None: <out>/tuning/optuna.db
+    tune_workers: int | None = None  # parallel trials of a study; None: ``jobs``
 
     @property
     def train_seeds(self) -> tuple[int, ...]:
@@ -159,6 +161,8 @@ class ReproduceRequest:
                 args += ["--tune-budget", self.tune_budget]
             if self.tune_storage is not None:
                 args += ["--tune-storage", "<storage>"]  # may hold a password: never echoed
+            if self.tune_workers is not None:
+                args += ["--tune-workers", str(self.tune_workers)]
         return shlex.join(args)
 
     def check(self) -> None:
@@ -191,8 +195,10 @@ class ReproduceRequest:
             raise HdrilError(f"--tune must be between 1 and 10000 trials, got {self.tune}")
         if self.tune_budget is not None and not _is_duration(self.tune_budget):
             raise HdrilError(f"--tune-budget {self.tune_budget}: expected a positive DD:HH:MM:SS")
-        if self.tune is None and (self.tune_budget or self.tune_storage):
-            raise HdrilError("--tune-budget and --tune-storage need --tune TRIALS")
+        if self.tune is None and (self.tune_budget or self.tune_storage or self.tune_workers):
+            raise HdrilError("--tune-budget, --tune-storage and --tune-workers need --tune TRIALS")
+        if self.tune_workers is not None and not 1 <= self.tune_workers <= 512:
+            raise HdrilError(f"--tune-workers must be between 1 and 512, got {self.tune_workers}")
         if self.variants:
             unknown = [v for v in self.variants if v not in learned_names()]
             if unknown:
@@ -364,17 +370,20 @@ class Reproduction:
         req = self.request
         if req.tune is None:
             return
-        storage = req.tune_storage or f"sqlite:///{(self.out / 'tuning' / 'optuna.db').resolve()}"
-        shown = "<storage>" if req.tune_storage else storage
+        database = self.out / "tuning" / "optuna.db"
+        storage = req.tune_storage or f"sqlite:///{database.resolve()}"
+        # the commands a run records name the database as --out did, never this machine's paths
+        shown = "<storage>" if req.tune_storage else f"sqlite:///{database}"
         budget = req.tune_budget or self.scale.tune_budget
-        threads = max(1, (os.cpu_count() or 1) // req.jobs)
+        workers = req.tune_workers or req.jobs
+        threads = max(1, (os.cpu_count() or 1) // workers)
         for family in self.families():
             space = resolve_shipped(f"sweeps/{req.task}/recipe/{family}.yaml")
             profile = self.scale.planner_profile if family == PLANNER else self.scale.profile
             common = ["--storage", storage, "--study", self.study_name(family)]
             run = [
                 "sweep", "run", str(space), "--trials", str(req.tune),
-                "--workers", str(req.jobs), "--threads", str(threads), *common,
+                "--workers", str(workers), "--threads", str(threads), *common,
                 "--run-root", str(self.out / "tuning"),
                 "-c", str(self.conf / profile),
                 "--set", f"data.train_path={self.train_path}",

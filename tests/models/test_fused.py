@@ -14,13 +14,19 @@ from hdril.data.datamodule import DemoDataModule
 from hdril.errors import HdrilError
 from hdril.models import variants as V
 from hdril.models.base import DynamicsModel
+from hdril.models.fused import _gru_gates
 from hdril.models.loading import load_checkpoint
 from hdril.models.planner import Planner
 
 SMALL = {"hidden_size": 24, "encoder_fc_layers": 3, "decoder_fc_layers": 3}
 SINGLE = [V.GruGru, V.Res, V.Int, V.ResInt, V.ODE]
 MULTI = [V.GruGruMulti, V.ResMulti, V.IntMulti, V.ResIntMulti]
-REFERENCE = {"decoder_kernel": "modules", "compute_dtype": "float32", "batch_sub_models": False}
+REFERENCE = {
+    "decoder_kernel": "modules",
+    "compute_dtype": "float32",
+    "batch_sub_models": False,
+    "adam_impl": "default",
+}
 FUSED32 = {"decoder_kernel": "fused", "compute_dtype": "float32"}
 BF16 = {"decoder_kernel": "fused", "compute_dtype": "bfloat16"}
 # Stated tolerances of the new paths' loss against the reference on the same batch and weights:
@@ -181,6 +187,8 @@ def test_decoder_input_gru_output(table_lift_train: Path, cls: type[DynamicsMode
         (V.ODE, {"decoder_input": "gru_output"}, "GRU decoders only"),
         (Planner, {"kernel": "fast"}, "kernel must be one of"),
         (Planner, {"kernel": "modules", "compute_dtype": "bfloat16"}, "needs kernel: fused"),
+        (V.GruGru, {"adam_impl": "sgd"}, "adam_impl must be one of"),
+        (Planner, {"adam_impl": "foreach"}, "adam_impl must be one of"),
     ],
 )
 def test_bad_options_are_clear_errors(
@@ -204,11 +212,12 @@ def test_checkpoints_without_the_options_load_on_the_reference_path(
     ckpt = tmp_path / "old.ckpt"
     trainer.save_checkpoint(ckpt)
     legacy = torch.load(ckpt, weights_only=True)
-    for key in ("decoder_kernel", "kernel", "compute_dtype", "batch_sub_models"):
+    for key in ("decoder_kernel", "kernel", "compute_dtype", "batch_sub_models", "adam_impl"):
         legacy["hyper_parameters"].pop(key, None)
     torch.save(legacy, ckpt)
     loaded = load_checkpoint(ckpt)
     assert loaded.hparams.compute_dtype == "float32"
+    assert loaded.hparams.adam_impl == "default"
     assert loaded.hparams.get("decoder_kernel", loaded.hparams.get("kernel")) == "modules"
     model.eval()
     with torch.no_grad():
@@ -263,3 +272,64 @@ def test_fused_ode_solvers_match_torchdiffeq(table_lift_train: Path, solver: dic
     reference = _loss(_model(V.ODE, dm, **solver, **REFERENCE), batch)
     fused = _loss(_model(V.ODE, dm, **solver, **FUSED32), batch)
     torch.testing.assert_close(fused, reference, rtol=FLOAT32_RTOL, atol=0)
+
+
+def _gate_inputs(dtype: torch.dtype, seed: int = 0) -> tuple[torch.Tensor, ...]:
+    g = torch.Generator().manual_seed(seed)
+    hidden = 5
+    gates_in = torch.randn(2, 3, 3 * hidden, generator=g, dtype=dtype)
+    gates_hidden = torch.randn(2, 3, 3 * hidden, generator=g, dtype=dtype)
+    h = torch.randn(2, 3, hidden, generator=g, dtype=dtype)
+    return tuple(t.requires_grad_() for t in (gates_in, gates_hidden, h))
+
+
+def _gates_by_formula(gates_in: torch.Tensor, gates_hidden: torch.Tensor, h: torch.Tensor):
+    i_r, i_z, i_n = gates_in.chunk(3, dim=-1)
+    h_r, h_z, h_n = gates_hidden.chunk(3, dim=-1)
+    r, z = torch.sigmoid(i_r + h_r), torch.sigmoid(i_z + h_z)
+    n = torch.tanh(i_n + r * h_n)
+    return (1 - z) * n + z * h
+
+
+def test_gru_gates_hand_written_backward_is_the_gradient() -> None:
+    """The gate node's forward is PyTorch's GRU formula and its backward passes gradcheck."""
+    inputs = _gate_inputs(torch.float64)
+    torch.testing.assert_close(_gru_gates(*inputs), _gates_by_formula(*inputs), rtol=1e-12, atol=0)
+    assert torch.autograd.gradcheck(_gru_gates, inputs)
+    cell = torch.nn.GRUCell(4, 5, dtype=torch.float64)
+    x, h = torch.randn(3, 4, dtype=torch.float64), torch.randn(3, 5, dtype=torch.float64)
+    gates_in = x @ cell.weight_ih.T + cell.bias_ih
+    gates_hidden = h @ cell.weight_hh.T + cell.bias_hh
+    torch.testing.assert_close(_gru_gates(gates_in, gates_hidden, h), cell(x, h))
+
+
+def test_gru_gates_run_in_float32_and_return_gradients_in_each_inputs_dtype() -> None:
+    gates_in, gates_hidden, h = _gate_inputs(torch.float32)
+    low_in = gates_in.detach().bfloat16().requires_grad_()
+    low_hidden = gates_hidden.detach().bfloat16().requires_grad_()
+    out = _gru_gates(low_in, low_hidden, h)
+    assert out.dtype == torch.float32
+    out.sum().backward()
+    assert low_in.grad.dtype == low_hidden.grad.dtype == torch.bfloat16
+    assert h.grad.dtype == torch.float32
+    exact = _gates_by_formula(low_in.detach().float(), low_hidden.detach().float(), h.detach())
+    torch.testing.assert_close(out, exact, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("cls", [V.GruGruMulti, Planner], ids=lambda c: c.__name__)
+def test_fused_adam_takes_the_default_adams_step(table_lift_train: Path, cls: type) -> None:
+    """``adam_impl: fused`` is an implementation, not another optimiser: one step from the same
+    weights and gradients lands on the same parameters up to float32 rounding."""
+    dm, batch = _batch(table_lift_train, cls)
+    stepped = {}
+    for impl in ("default", "fused"):
+        model = _model(cls, dm, adam_impl=impl)
+        optimizer = model.configure_optimizers()
+        optimizer = optimizer["optimizer"] if isinstance(optimizer, dict) else optimizer
+        assert optimizer.defaults["fused"] is (True if impl == "fused" else None)
+        _loss(model, batch).backward()
+        optimizer.step()
+        stepped[impl] = {n: p.detach().clone() for n, p in model.named_parameters()}
+    assert stepped["default"].keys() == stepped["fused"].keys()
+    for name, value in stepped["default"].items():
+        torch.testing.assert_close(stepped["fused"][name], value, rtol=1e-5, atol=1e-7, msg=name)

@@ -30,7 +30,7 @@ SPACE = {
 }
 
 
-def _study(tmp_path: Path) -> optuna.Study:
+def _study(tmp_path: Path, run_root: str = "runs/sweeps/s") -> optuna.Study:
     """A stored study with complete, pruned and failed trials, as hdril sweep leaves it."""
     space = parse_space(SPACE, "space.yaml")
     base = (ROOT / "conf/table_lift/gru_gru.yaml").read_text()
@@ -38,7 +38,7 @@ def _study(tmp_path: Path) -> optuna.Study:
     for n in range(6):
         trial = study.ask()
         values = {p.key: p.suggest(trial) for p in space.params}
-        trial.set_user_attr(S.RUN_DIR, f"runs/sweeps/s/table_lift/gru_gru/trial-{n:04d}")
+        trial.set_user_attr(S.RUN_DIR, f"{run_root}/table_lift/gru_gru/trial-{n:04d}")
         trial.set_user_attr(S.VARIANT, "gru_gru")
         if n == 4:
             study.tell(trial, state=optuna.trial.TrialState.PRUNED)
@@ -96,6 +96,22 @@ def test_params_only_export_is_an_overlay_of_the_searched_values(
     assert "hdril fit -c conf/table_lift/gru_gru.yaml -c" in text  # how to use it, in its header
     with pytest.raises(HdrilError, match="exists"):
         export_best(study, out, params_only=True)
+
+
+def test_export_names_a_run_directory_under_the_working_directory_relatively(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Sweeps store absolute run directories; a committed overlay must not name this machine's."""
+    monkeypatch.chdir(tmp_path)
+    for sub, root, shown in [
+        ("inside", str(tmp_path / "runs"), "runs"),
+        ("outside", "/elsewhere/runs", "/elsewhere/runs"),  # not under it: kept as it is
+    ]:
+        (tmp_path / sub).mkdir()
+        study = _study(tmp_path / sub, run_root=root)
+        text = export_best(study, tmp_path / sub / "best.yaml").read_text()
+        run = f"{shown}/table_lift/gru_gru/trial-{study.best_trial.number:04d}"
+        assert f"# Trial run: {run}\n" in text
 
 
 def _get(app: Any, path: str) -> Any:

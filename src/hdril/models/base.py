@@ -46,7 +46,7 @@ from hdril.models.fused import (
 from hdril.models.graph import FeatureGraphAttention
 from hdril.models.latent import GaussianLatent
 from hdril.models.net import DynamicsNet, EncoderReads, NetOutput, Output
-from hdril.models.spec_module import SpecModule, allowed, require, spoken
+from hdril.models.spec_module import AdamImpl, SpecModule, allowed, require, spoken
 from hdril.models.trajectory_metrics import TrajectoryMetrics, error_metrics
 
 LrSchedule = Literal["constant", "plateau", "cosine"]
@@ -118,6 +118,8 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
             after another. On the fused kernel only: with ``decoder_kernel: modules`` the
             sub-models run one after another whatever this says. Prediction (``rollout``)
             chains the sub-models, so it never batches them.
+        adam_impl: ``fused`` (one multi-tensor Adam kernel per step; the same update up to
+            rounding) or ``default`` (PyTorch's own choice, the reference path's).
     """
 
     variant: ClassVar[str] = "dynamics"  # a variant's own is its catalogue name
@@ -160,6 +162,7 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
         decoder_kernel: DecoderKernel = "fused",
         compute_dtype: ComputeDtype = "bfloat16",
         batch_sub_models: bool = True,
+        adam_impl: AdamImpl = "fused",
     ) -> None:
         super().__init__()
         name = type(self).__name__
@@ -268,6 +271,7 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
         "decoder_kernel": "modules",
         "compute_dtype": "float32",
         "batch_sub_models": False,
+        "adam_impl": "default",
     }
 
     def _kernel(self) -> tuple[DecoderKernel, torch.dtype]:

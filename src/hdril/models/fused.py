@@ -80,7 +80,10 @@ class _SharedLinear(Function):
             uses.grads.clear()
             from_uses = torch.bmm(dy.transpose(1, 2), x).to(dtype)
             weight = from_uses if weight is None else weight + from_uses
-            bias_from_uses = dy.to(dtype).sum(dim=1)
+            # The bias gradient as a product with ones: a bfloat16 sum over rows (or its cast to
+            # float32 first) ran several times slower than this matmul on CPU.
+            ones = dy.new_ones(dy.shape[0], 1, dy.shape[1])
+            bias_from_uses = torch.bmm(ones, dy).squeeze(1).to(dtype)
             bias = bias_from_uses if bias is None else bias + bias_from_uses
         weights = (None,) * groups if weight is None else tuple(weight.unbind(0))
         biases = (None,) * groups if bias is None else tuple(bias.unbind(0))
@@ -162,16 +165,55 @@ def stacked_gru(grus: Sequence[nn.GRU], dtype: torch.dtype) -> list[tuple[Stacke
 
 def gru_cell(x: Tensor, h: Tensor, ih: StackedLinear, hh: StackedLinear) -> Tensor:
     """One GRU step (PyTorch's gate order r, z, n); gates and state in float32."""
-    return _gru_gates(ih(x).float(), hh(h).float(), h)
+    return _gru_gates(ih(x), hh(h), h)
 
 
 def _gru_gates(gates_in: Tensor, gates_hidden: Tensor, h: Tensor) -> Tensor:
-    i_r, i_z, i_n = gates_in.chunk(3, dim=-1)
-    h_r, h_z, h_n = gates_hidden.chunk(3, dim=-1)
-    r = torch.sigmoid(i_r + h_r)
-    z = torch.sigmoid(i_z + h_z)
-    n = torch.tanh(i_n + r * h_n)
-    return n + z * (h - n)
+    """The GRU's gate arithmetic on the two gate products (any dtype), in float32."""
+    return _GruGates.apply(gates_in, gates_hidden, h)
+
+
+class _GruGates(Function):
+    """The gate arithmetic as one autograd node with a hand-written backward.
+
+    Why: left to autograd, the dozen elementwise ops of a step (plus the casts of both gate
+    products to float32 and of their gradients back) each record a node and make their own
+    passes over memory; at the per-tick sizes here those passes, not the matmuls, were a
+    large share of a training step. The gradients are the same formulas, in fewer passes.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, gates_in: Tensor, gates_hidden: Tensor, h: Tensor) -> Tensor:
+        hidden = h.shape[-1]
+        compute = torch.promote_types(h.dtype, torch.float32)  # float32; float64 in checks
+        gi, gh = gates_in.to(compute), gates_hidden.to(compute)
+        rz = torch.sigmoid_(gi[..., : 2 * hidden] + gh[..., : 2 * hidden])
+        r, z = rz[..., :hidden], rz[..., hidden:]
+        h_n = gh[..., 2 * hidden :]
+        n = torch.tanh_(torch.addcmul(gi[..., 2 * hidden :], r, h_n))
+        ctx.save_for_backward(rz, n, h_n, h)
+        ctx.dtypes = (gates_in.dtype, gates_hidden.dtype)
+        return torch.lerp(n, h, z)  # n + z (h - n)
+
+    @staticmethod
+    def backward(ctx: Any, grad: Tensor) -> Any:
+        rz, n, h_n, h = ctx.saved_tensors
+        hidden = h.shape[-1]
+        r, z = rz[..., :hidden], rz[..., hidden:]
+        grad_h = grad * z
+        grad_n = torch.ops.aten.tanh_backward(grad - grad_h, n)  # through n's tanh
+        grad_rz = torch.empty_like(rz)
+        torch.mul(grad_n, h_n, out=grad_rz[..., :hidden])
+        torch.mul(grad, h - n, out=grad_rz[..., hidden:])
+        grad_rz = torch.ops.aten.sigmoid_backward(grad_rz, rz)
+        dtype_in, dtype_hidden = ctx.dtypes
+        grad_in = grad_rz.new_empty((*rz.shape[:-1], 3 * hidden), dtype=dtype_in)
+        grad_in[..., : 2 * hidden].copy_(grad_rz)
+        grad_in[..., 2 * hidden :].copy_(grad_n)
+        grad_hidden = grad_rz.new_empty(grad_in.shape, dtype=dtype_hidden)
+        grad_hidden[..., : 2 * hidden].copy_(grad_rz)
+        grad_hidden[..., 2 * hidden :].copy_(grad_n * r)
+        return grad_in, grad_hidden, grad_h
 
 
 def _flatten(module: nn.Module) -> list[nn.Module]:
@@ -260,11 +302,11 @@ def encode_gru(grus: Sequence[nn.GRU], inputs: Tensor, dtype: torch.dtype) -> Te
     x = inputs
     g, b, s = x.shape[:3]
     for ih, hh in stacked_gru(grus, dtype):
-        gates_in = ih(x.reshape(g, b * s, -1)).float().reshape(g, b, s, -1)
-        h = gates_in.new_zeros(g, b, grus[0].hidden_size)
+        gates_in = ih(x.reshape(g, b * s, -1)).reshape(g, b, s, -1)  # cast per tick
+        h = gates_in.new_zeros(g, b, grus[0].hidden_size, dtype=torch.float32)
         outputs = []
         for tick in gates_in.unbind(2):  # unbind, not indexing: one gradient buffer, not S
-            h = _gru_gates(tick, hh(h).float(), h)
+            h = _gru_gates(tick, hh(h), h)
             outputs.append(h)
         x = torch.stack(outputs, dim=2)
     return x

@@ -43,7 +43,7 @@ from hdril.models.fused import (
     stacked_stack,
     torch_dtype,
 )
-from hdril.models.spec_module import SpecModule
+from hdril.models.spec_module import AdamImpl, SpecModule
 
 DONE = "done"
 
@@ -96,6 +96,8 @@ class Planner(SpecModule):
             its ``nn.Module`` calls, the reference. The same function either way.
         compute_dtype: dtype of the fused kernel's matmuls (``bfloat16``: float32 master
             weights, GRU state, logits and loss). Needs ``kernel: fused``.
+        adam_impl: ``fused`` (one multi-tensor Adam kernel per step) or ``default``
+            (PyTorch's own choice, the reference path's).
     """
 
     def __init__(
@@ -120,6 +122,7 @@ class Planner(SpecModule):
         first_state_only: bool = False,
         kernel: DecoderKernel = "fused",
         compute_dtype: ComputeDtype = "bfloat16",
+        adam_impl: AdamImpl = "fused",
     ) -> None:
         super().__init__()
         if kernel not in DECODER_KERNELS or compute_dtype not in COMPUTE_DTYPES:
@@ -177,7 +180,11 @@ class Planner(SpecModule):
         return stacked_stack([self.decoder_fc], dtype)(h).float().squeeze(0)
 
     # Checkpoints from before these options were written with the module path in float32.
-    LEGACY_HPARAMS: ClassVar[dict[str, Any]] = {"kernel": "modules", "compute_dtype": "float32"}
+    LEGACY_HPARAMS: ClassVar[dict[str, Any]] = {
+        "kernel": "modules",
+        "compute_dtype": "float32",
+        "adam_impl": "default",
+    }
 
     @torch.no_grad()
     def predict_next(self, trajectory: Tensor, end: int) -> Tensor:

@@ -15,7 +15,7 @@ import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
-from typing import Any, ClassVar, get_args
+from typing import Any, ClassVar, Literal, get_args
 
 import lightning as L
 import torch
@@ -57,7 +57,15 @@ NON_NEGATIVE_OPTIONS = (
     "gat_node_embedding",
     "state_noise",
 )
-CHOICE_OPTIONS: dict[str, Any] = {"fc_activation": Activation, "fc_init": FcInit}
+# ``fused``: one multi-tensor kernel per step (PyTorch's ``fused=True``, CPU and CUDA); about a
+# third of the default's time for a Multi model's 22.6 M parameters on this CPU (BENCHMARKS.md).
+# ``default``: PyTorch's own choice, what checkpoints from before the option were trained with.
+AdamImpl = Literal["fused", "default"]
+CHOICE_OPTIONS: dict[str, Any] = {
+    "fc_activation": Activation,
+    "fc_init": FcInit,
+    "adam_impl": AdamImpl,
+}
 
 
 # Set while a checkpoint is being loaded: what it was trained with is kept, not re-judged.
@@ -227,4 +235,5 @@ class SpecModule(CheckpointClassMixin, L.LightningModule):
                 {"params": decoder, "lr": hp.decoder_lr, "name": "decoder"},
             ],
             weight_decay=hp.weight_decay,
+            fused=True if hp.get("adam_impl", "default") == "fused" else None,
         )

@@ -85,7 +85,10 @@ def best_config(
         "Search-only settings (trial_configs, trial_args, --set) are not included.",
     ]
     if trial.user_attrs.get(S.RUN_DIR):
-        lines.append(f"Trial run: {trial.user_attrs[S.RUN_DIR]}")
+        run_dir = Path(trial.user_attrs[S.RUN_DIR])
+        if run_dir.is_relative_to(Path.cwd()):  # a committed overlay names no machine's paths
+            run_dir = run_dir.relative_to(Path.cwd())
+        lines.append(f"Trial run: {run_dir}")
     return config, "".join(f"# {line}\n" for line in lines)
 
 
