@@ -70,11 +70,12 @@ def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatc
         tune=4, tune_budget="00:00:02:00",
     )  # fmt: skip
     bare = ReproduceRequest("table_lift", "small", tmp_path / "o", baselines=())
+    pushed = ReproduceRequest("table_lift_wide", "small", tmp_path / "w", pushes=3)
     seen: list[ReproduceRequest] = []
     monkeypatch.setattr(reproduce.Reproduction, "run", lambda self: seen.append(self.request))
-    for made in (request, bare):
+    for made in (request, bare, pushed):
         assert hdril(shlex.split(made.command_line())[1:]) == 0
-    assert seen == [request, bare]
+    assert seen == [request, bare, pushed]
     assert "--no-baselines" in bare.command_line() and "--seeds" not in bare.command_line()
 
 
@@ -298,3 +299,26 @@ def test_small_scale_tuning_gives_every_fit_its_familys_recipe(tmp_path: Path) -
             assert used["model"]["init_args"][key] == value, (name, key)
         assert used["data"]["batch_size"] == recipe["data"]["batch_size"]
     assert "hdril sweep run" in (out / "comparison.md").read_text()
+
+
+def test_pushes_evaluate_every_row_again_under_the_same_seed(tmp_path: Path) -> None:
+    request = ReproduceRequest(
+        "table_lift_wide", "small", tmp_path, conf_dir=CONF, seeds=(0, 1),
+        variants=("resint_multi",), pushes=9,
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    assert run.fit_args("resint_multi")[1] == str(CONF / "table_lift/resint_multi.yaml")
+    assert run.train_path == tmp_path / "data/table_lift_wide/train.h5"
+    units = run.evaluation_units()
+    plain = [u for u in units if not u[0].endswith("-pushed")]
+    pushed = [u for u in units if u[0].endswith("-pushed")]
+    assert [u[0] + "-pushed" for u in plain] == [u[0] for u in pushed]
+    for (_, args, row, seed), (_, pushed_args, pushed_row, pushed_seed) in zip(plain, pushed):
+        assert "--pushes" not in args
+        assert pushed_args == [*args, "--pushes", "9"]
+        assert (pushed_row, pushed_seed) == (row + "-pushed", seed)
+    assert "--pushes 9" in request.command_line()
+    with pytest.raises(HdrilError, match="declares no pushes"):
+        Reproduction(ReproduceRequest("table_lift", "small", tmp_path, pushes=1))
+    with pytest.raises(HdrilError, match="--pushes must be"):
+        Reproduction(ReproduceRequest("table_lift_wide", "small", tmp_path, pushes=-2))

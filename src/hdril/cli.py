@@ -311,6 +311,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         gifs=args.gifs,
         max_starts=args.max_starts,
         task=args.task,
+        pushes=args.pushes,
     )
     request.check()
     with _stage_bars(quiet=args.quiet) as progress:
@@ -347,6 +348,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         tune_budget=args.tune_budget,
         tune_storage=args.tune_storage,
         tune_workers=args.tune_workers,
+        pushes=args.pushes,
         budgets=budgets,
         seeds=tuple(args.seeds) if args.seeds is not None else None,
         baselines=() if args.no_baselines else (tuple(args.baselines) if args.baselines else None),
@@ -586,6 +588,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--no-replan", action="store_true", help="skip the re-planned rollouts")
     e.add_argument("--gifs", type=int, default=0, help="render the first N rollouts as GIFs")
     e.add_argument("--max-starts", type=int, help="evaluate only the first N test starts")
+    e.add_argument(
+        "--pushes",
+        type=int,
+        metavar="SEED",
+        help="disturb every rollout by the task's push rule, drawn from SEED (default: none)",
+    )
     e.add_argument("--overwrite", action="store_true", help="replace an existing evaluation")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
     e.add_argument("--allow-class", action="append", default=[], metavar="CLASS", help=ALLOW_HELP)
@@ -665,6 +673,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="trials run at once, each with cores / N threads (default: --jobs); e.g. "
         "--tune-workers 2 --jobs 1 tunes on two one-thread workers and then trains one model at "
         "a time on the whole machine",
+    )
+    rp.add_argument(
+        "--pushes",
+        type=int,
+        metavar="SEED",
+        help="evaluate every row a second time with the task's pushes drawn from SEED "
+        "(hdril evaluate --pushes); rows and directories gain -pushed",
     )
     rp.set_defaults(func=cmd_reproduce)
     return parser

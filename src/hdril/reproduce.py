@@ -56,7 +56,9 @@ from hdril.models.catalog import (
 )
 from hdril.resources import conf_dir as find_conf_dir
 from hdril.resources import resolve_shipped
+from hdril.sim.tasks import task_class
 
+PUSHED = "-pushed"  # suffix of an evaluation's directory and row under ``--pushes``
 TUNED_FAMILIES = ("single", "multi", PLANNER)  # learned families, each with its own recipe
 
 
@@ -81,15 +83,15 @@ class Scale:
 
 SCALES = {
     "small": Scale(
-        {"table_lift": 48, "peg_in_hole": 16},
-        {"table_lift": 10, "peg_in_hole": 4},
+        {"table_lift": 48, "table_lift_wide": 48, "peg_in_hole": 16},
+        {"table_lift": 10, "table_lift_wide": 10, "peg_in_hole": 4},
         "scale/small.yaml",
         "scale/small.yaml",
         tune_budget="00:00:00:15",
     ),
     "demo": Scale(
-        {"table_lift": 800, "peg_in_hole": 200},
-        {"table_lift": 20, "peg_in_hole": 10},
+        {"table_lift": 800, "table_lift_wide": 800, "peg_in_hole": 200},
+        {"table_lift": 20, "table_lift_wide": 20, "peg_in_hole": 10},
         "scale/demo.yaml",
         "scale/demo_planner.yaml",
         # 1,000 steps per model (conf/scale/demo.yaml); the times are caps for a busy machine
@@ -98,8 +100,8 @@ SCALES = {
         tune_budget="00:00:01:00",
     ),
     "paper": Scale(
-        {"table_lift": 2500, "peg_in_hole": 4700},
-        {"table_lift": 127, "peg_in_hole": 281},
+        {"table_lift": 2500, "table_lift_wide": 2500, "peg_in_hole": 4700},
+        {"table_lift": 127, "table_lift_wide": 127, "peg_in_hole": 281},
         "scale/paper.yaml",
         "scale/paper_planner.yaml",
         # Every dynamics row the same 10 minutes of the whole machine (the fair protocol); in
@@ -132,6 +134,7 @@ class ReproduceRequest:
     tune_budget: str | None = None  # one trial's trainer.max_time; None: the scale's
     tune_storage: str | None = None  # the studies' storage; None: <out>/tuning/optuna.db
     tune_workers: int | None = None  # parallel trials of a study; None: ``jobs``
+    pushes: int | None = None  # push seed: every row evaluated a second time under pushes
 
     @property
     def train_seeds(self) -> tuple[int, ...]:
@@ -163,6 +166,8 @@ class ReproduceRequest:
                 args += ["--tune-storage", "<storage>"]  # may hold a password: never echoed
             if self.tune_workers is not None:
                 args += ["--tune-workers", str(self.tune_workers)]
+        if self.pushes is not None:
+            args += ["--pushes", str(self.pushes)]
         return shlex.join(args)
 
     def check(self) -> None:
@@ -197,6 +202,11 @@ class ReproduceRequest:
             raise HdrilError(f"--tune-budget {self.tune_budget}: expected a positive DD:HH:MM:SS")
         if self.tune is None and (self.tune_budget or self.tune_storage or self.tune_workers):
             raise HdrilError("--tune-budget, --tune-storage and --tune-workers need --tune TRIALS")
+        if self.pushes is not None:
+            if not 0 <= self.pushes <= 2**32 - 1:
+                raise HdrilError(f"--pushes must be between 0 and {2**32 - 1}, got {self.pushes}")
+            if task_class(self.task).push_rule is None:
+                raise HdrilError(f"--pushes: task {self.task!r} declares no pushes (no push_rule)")
         if self.tune_workers is not None and not 1 <= self.tune_workers <= 512:
             raise HdrilError(f"--tune-workers must be between 1 and 512, got {self.tune_workers}")
         if self.variants:
@@ -297,8 +307,9 @@ class Reproduction:
         self.train_path = self.data / request.task / "train.h5"
         self.test_path = self.data / request.task / "test.h5"
         self.conf = find_conf_dir(request.conf_dir)
-        self.variants = available_variants(self.conf, request.task, request.variants)
-        self.baselines = available_baselines(self.conf, request.task, request.baselines)
+        self.conf_task = task_class(request.task).configs_name()
+        self.variants = available_variants(self.conf, self.conf_task, request.variants)
+        self.baselines = available_baselines(self.conf, self.conf_task, request.baselines)
         self.commands: list[str] = []
         tuning = 0 if request.tune is None else len(self.families())
         self.total_steps = 2 + tuning + len(self.fits()) + len(self.evaluations())
@@ -378,7 +389,7 @@ class Reproduction:
         workers = req.tune_workers or req.jobs
         threads = max(1, (os.cpu_count() or 1) // workers)
         for family in self.families():
-            space = resolve_shipped(f"sweeps/{req.task}/recipe/{family}.yaml")
+            space = resolve_shipped(f"sweeps/{self.conf_task}/recipe/{family}.yaml")
             profile = self.scale.planner_profile if family == PLANNER else self.scale.profile
             common = ["--storage", storage, "--study", self.study_name(family)]
             run = [
@@ -414,7 +425,7 @@ class Reproduction:
         """
         req = self.request
         seed = req.seed if seed is None or self.is_baseline(name) else seed
-        args = ["-c", str(self.conf / req.task / f"{name}.yaml")]
+        args = ["-c", str(self.conf / self.conf_task / f"{name}.yaml")]
         extra = list(req.extra_fit_args)
         if self.is_baseline(name):
             extra = [a for a in extra if not a.startswith("--model")]
@@ -522,6 +533,9 @@ class Reproduction:
         units += [
             (name, ["--ckpt", best(name), *common(req.seed)], name, None) for name in self.baselines
         ]
+        if req.pushes is not None:
+            push = ["--pushes", str(req.pushes)]
+            units += [(d + PUSHED, [*a, *push], row + PUSHED, s) for d, a, row, s in units]
         return units
 
     def evaluate(self) -> list[results.EvalRun]:

@@ -182,3 +182,41 @@ def test_the_control_layer_does_not_import_torch() -> None:
     code = "import sys, hdril.control; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+@pytest.fixture(scope="module")
+def wide_demos(tmp_path_factory: pytest.TempPathFactory):
+    from tests.conftest import make_dataset
+
+    path = make_dataset(tmp_path_factory.mktemp("wide") / "test.h5", "table_lift_wide", "test", 2)
+    from hdril.data.reader import DemoDataset
+
+    dataset = DemoDataset(path)
+    return dataset.meta, dataset.load()
+
+
+def test_a_push_moves_the_object_at_its_tick_once_and_only_then(wide_demos) -> None:
+    from hdril.sim.pushes import Push
+
+    meta, arrays = wide_demos
+    lift = list(meta.primitive_names).index("lift")
+    push = Push(lift, 3, "platform", 0.06, 0.0, 0.0)
+    at = sum(meta.primitive_ticks[:lift]) + push.tick
+    with TrajectoryExecutor.from_meta(meta) as ex:
+        plain = ex.execute(arrays.parameters[0], arrays.states[0], arrays.primitive[0])
+        assert not ex.pushed
+        pushed = ex.execute(arrays.parameters[0], arrays.states[0], arrays.primitive[0], push)
+        assert ex.pushed
+        again = ex.execute(arrays.parameters[0], arrays.states[0], arrays.primitive[0])
+        assert not ex.pushed, "a reset clears the push"
+        with pytest.raises(HdrilError, match="no object 'lamp'"):
+            ex.reset(arrays.parameters[0], Push(lift, 0, "lamp", 0.0, 0.0, 0.0))
+        with pytest.raises(HdrilError, match="primitive 9"):
+            ex.reset(arrays.parameters[0], Push(9, 0, "platform", 0.0, 0.0, 0.0))
+    np.testing.assert_array_equal(again.states, plain.states)
+    platform_x = 21
+    np.testing.assert_array_equal(pushed.states[:at], plain.states[:at])
+    shift = pushed.states[at:, platform_x] - plain.states[at:, platform_x]
+    np.testing.assert_allclose(shift, 0.06, atol=1e-9)
+    assert plain.success, plain.reason
+    assert not pushed.success, "replaying the recorded demo puts the table where it used to be"

@@ -211,3 +211,29 @@ def test_progress_is_reported_per_stage_and_nan_test_data_is_refused(
     with pytest.raises(DatasetError, match=rf"non-finite parameters in demos \[{index}\]"):
         evaluate(EvaluationRequest(bad, tmp_path / "ev2"))
     assert not (tmp_path / "ev2").exists()
+
+
+def test_pushed_evaluations_record_each_push_and_say_so_in_the_label(
+    tmp_path: Path, table_lift_test: Path
+) -> None:
+    from tests.conftest import make_dataset
+
+    wide = make_dataset(tmp_path / "wide.h5", "table_lift_wide", "test", 3)
+    out = tmp_path / "pushed"
+    result = evaluate(EvaluationRequest(test_path=wide, out=out, pushes=4, command="test"))
+    again = evaluate(EvaluationRequest(test_path=wide, out=tmp_path / "again", pushes=4))
+    assert result["label"] == "expert (pushed)"
+    assert result["pushes"]["seed"] == 4 and result["pushes"]["rule"]["entity"] == "platform"
+    pushes = [r["push"] for r in result["rollouts"]]
+    assert pushes == [r["push"] for r in again["rollouts"]]
+    assert len({(p["tick"], p["dx"]) for p in pushes}) == 3
+    from hdril.eval.results import load_run
+
+    assert load_run(out).push_seed == 4
+    plain = evaluate(EvaluationRequest(test_path=wide, out=tmp_path / "plain"))
+    assert plain["pushes"] is None and "push" not in plain["rollouts"][0]
+    assert load_run(tmp_path / "plain").push_seed is None
+    with pytest.raises(HdrilError, match="declares no pushes"):
+        evaluate(EvaluationRequest(test_path=table_lift_test, out=tmp_path / "x", pushes=0))
+    with pytest.raises(HdrilError, match="--pushes must be"):
+        evaluate(EvaluationRequest(test_path=wide, out=tmp_path / "y", pushes=-1))

@@ -32,8 +32,10 @@ from hdril.control.tracking import ArmTracker, Tracking
 from hdril.envs.bimanual import BimanualEnv, check_parameters, make_action, with_ik_iterations
 from hdril.errors import HdrilError
 from hdril.sim.config import build_config
+from hdril.sim.pushes import Push, apply_push
 from hdril.sim.render import Camera
 from hdril.sim.scene import PhysicsConfig, RigConfig
+from hdril.sim.tasks import TASKS
 from hdril.sim.tasks.base import Success, Task
 
 GRIPPERS = 2
@@ -137,7 +139,8 @@ class TrajectoryExecutor:
         tracking = tracking or Tracking()
         if not isinstance(rig, RigConfig):
             try:
-                rig = build_config(RigConfig, rig)
+                defaults = TASKS[task][0].default_rig if task in TASKS else {}
+                rig = build_config(RigConfig, {**defaults, **(rig or {})})
             except (TypeError, ValueError) as exc:
                 raise HdrilError(f"bad rig configuration: {exc}") from None
         self.env = BimanualEnv(
@@ -165,6 +168,8 @@ class TrajectoryExecutor:
         self._clock = _Clock()
         self._trackers = [ArmTracker(tracking, self._gain) for _ in range(GRIPPERS)]
         self._ready = False
+        self.push: Push | None = None
+        self.pushed = False  # whether ``push`` has been applied since the last reset
 
     @classmethod
     def from_config(cls, generator_config: dict[str, Any], **kwargs: Any) -> TrajectoryExecutor:
@@ -188,9 +193,23 @@ class TrajectoryExecutor:
         return cls.from_config(meta.generator_config, **kwargs)
 
     # -- stepwise API ------------------------------------------------------------------------
-    def reset(self, parameters: Any) -> None:
-        """Rebuild the world and place the objects at the start given by ``parameters``."""
+    def reset(self, parameters: Any, push: Push | None = None) -> None:
+        """Rebuild the world and place the objects at the start given by ``parameters``.
+
+        ``push`` (``hdril.sim.pushes``) displaces an object before the tick it names, counted
+        in executions of its primitive as the gripper schedule is.
+        """
+        if push is not None:
+            if push.entity not in self.task.object_names:
+                raise HdrilError(
+                    f"push: task {self.task.name!r} has no object {push.entity!r}; "
+                    f"objects: {list(self.task.object_names)}"
+                )
+            if not 0 <= push.primitive < len(self.task.primitive_names):
+                raise HdrilError(f"push names primitive {push.primitive}, which the task lacks")
         self.env.reset(options={"parameters": check_parameters(self.task, parameters)})
+        self.push = push
+        self.pushed = False
         self.frames = []
         self._states = []
         self._clock = _Clock()
@@ -207,7 +226,12 @@ class TrajectoryExecutor:
         box = self.env.action_space
         for t in range(positions.shape[0]):
             primitive = int(primitives[t])
-            closed = self.task.gripper_closed(primitive, self._clock.advance(primitive))
+            position = self._clock.advance(primitive)
+            if self._due(primitive, position):
+                assert self.push is not None
+                apply_push(self.scene, self.task.object_body(self.push.entity), self.push)
+                self.pushed = True
+            closed = self.task.gripper_closed(primitive, position)
             commands = [
                 tracker.command((positions[t, arm], orientations[t, arm]), achieved, closed[arm])
                 for arm, (tracker, achieved) in enumerate(
@@ -225,6 +249,15 @@ class TrajectoryExecutor:
         self._states.extend(out)
         return out
 
+    def _due(self, primitive: int, position: int) -> bool:
+        """The push is applied once, at the first execution of its primitive that reaches it."""
+        push = self.push
+        return (
+            push is not None
+            and not self.pushed
+            and (push.primitive, push.tick) == (primitive, position)
+        )
+
     def outcome(self) -> Success:
         """The task's verdict on the scene as it is now."""
         if not self._ready:
@@ -240,9 +273,11 @@ class TrajectoryExecutor:
         return np.asarray(self._states, dtype=np.float64).reshape(-1, features)
 
     # -- whole trajectories ------------------------------------------------------------------
-    def execute(self, parameters: Any, targets: Any, primitives: Any) -> RolloutResult:
+    def execute(
+        self, parameters: Any, targets: Any, primitives: Any, push: Push | None = None
+    ) -> RolloutResult:
         """``reset`` + ``run`` + ``outcome`` for one start and one whole trajectory."""
-        self.reset(parameters)
+        self.reset(parameters, push)
         states = self.run(targets, primitives)
         verdict = self.outcome()
         frames = list(self.frames) if self.render else None

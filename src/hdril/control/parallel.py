@@ -25,6 +25,7 @@ from hdril.control.executor import (
 )
 from hdril.control.tracking import Tracking
 from hdril.errors import HdrilError
+from hdril.sim.pushes import Push
 from hdril.sim.render import Camera
 from hdril.sim.tasks import get_task
 
@@ -88,14 +89,14 @@ def _init_worker(spec: ExecutorSpec) -> None:
     _executor = spec.build()
 
 
-def _rollout(executor: TrajectoryExecutor, job: Job) -> RolloutResult:
+def _rollout(executor: TrajectoryExecutor, job: Job, push: Push | None = None) -> RolloutResult:
     _, parameters, targets, primitives = job
-    return executor.execute(parameters, targets, primitives)
+    return executor.execute(parameters, targets, primitives, push)
 
 
-def _work(job: Job) -> RolloutResult:
+def _work(item: tuple[Job, Push | None]) -> RolloutResult:
     assert _executor is not None
-    return _rollout(_executor, job)
+    return _rollout(_executor, *item)
 
 
 # -- parent side ------------------------------------------------------------------------------
@@ -108,17 +109,23 @@ def execute_many(
     camera: Camera | None = None,
     tracking: Tracking | None = None,
     progress: ProgressFn | None = None,
+    pushes: Sequence[Push | None] | None = None,
 ) -> list[RolloutResult]:
     """Execute every job (index, parameters, targets, primitives); results in job order.
 
     ``meta`` is a dataset's ``DatasetMeta`` (or its ``generator_config``): the simulator is the
     one the data was generated with. ``workers`` > 1 runs the rollouts in that many processes.
+    ``pushes``, one per job (None: that job undisturbed), disturb the rollouts.
     """
     if workers < 1:
         raise HdrilError(f"workers must be at least 1, got {workers}")
     config = _config_of(meta)
     jobs = list(jobs)
     check_jobs(config, jobs)
+    pushes = [None] * len(jobs) if pushes is None else list(pushes)
+    if len(pushes) != len(jobs):
+        raise HdrilError(f"{len(pushes)} pushes for {len(jobs)} rollout jobs; give one per job")
+    items = list(zip(jobs, pushes))
     spec = ExecutorSpec(config, render=render, camera=camera, tracking=tracking)
     results: list[RolloutResult] = []
     if not jobs:
@@ -126,8 +133,8 @@ def execute_many(
     if workers == 1 or len(jobs) == 1:
         executor = spec.build()
         try:
-            for job in jobs:
-                results.append(_rollout(executor, job))
+            for job, push in items:
+                results.append(_rollout(executor, job, push))
                 if progress:
                     progress(len(results), len(jobs))
         finally:
@@ -136,7 +143,7 @@ def execute_many(
     context = multiprocessing.get_context("spawn")
     processes = min(workers, len(jobs))
     with context.Pool(processes, initializer=_init_worker, initargs=(spec,)) as pool:
-        for result in pool.imap(_work, jobs, chunksize=1):
+        for result in pool.imap(_work, items, chunksize=1):
             results.append(result)
             if progress:
                 progress(len(results), len(jobs))

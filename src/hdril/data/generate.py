@@ -33,7 +33,6 @@ from hdril.data.writer import DatasetWriter
 from hdril.errors import HdrilError
 from hdril.paths import check_output_path
 from hdril.sim.episode import DemoGenerator, Episode
-from hdril.sim.scene import RigConfig
 from hdril.sim.seeding import demo_seed_value, split_code
 from hdril.sim.tasks import TASKS, build_config, task_class
 
@@ -56,7 +55,7 @@ class GeneratorSpec:
                 "task": task_cls.name,
                 "task_config": dataclasses.asdict(task_cfg),
                 "physics": dataclasses.asdict(task_cls.physics(self.physics)),
-                "rig": dataclasses.asdict(build_config(RigConfig, self.rig)),
+                "rig": dataclasses.asdict(task_cls.rig(self.rig)),
             }
         )
 
@@ -69,7 +68,7 @@ class GeneratorSpec:
             self.task,
             self.task_config,
             task_class(self.task).physics(self.physics),
-            build_config(RigConfig, self.rig),
+            task_class(self.task).rig(self.rig),
             visual=visual,
         )
 

@@ -24,7 +24,11 @@ from hdril.envs.bimanual import (
 )
 from hdril.sim.tasks import task_class
 
-ENV_IDS = {"table_lift": "hdril/TableLift-v0", "peg_in_hole": "hdril/PegInHole-v0"}
+ENV_IDS = {
+    "table_lift": "hdril/TableLift-v0",
+    "peg_in_hole": "hdril/PegInHole-v0",
+    "table_lift_wide": "hdril/TableLiftWide-v0",
+}
 
 
 def env_id(task: str) -> str:

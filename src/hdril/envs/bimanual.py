@@ -23,7 +23,6 @@ import numpy as np
 from gymnasium import spaces
 
 from hdril.errors import HdrilError
-from hdril.sim.config import build_config
 from hdril.sim.episode import read_state
 from hdril.sim.render import Camera
 from hdril.sim.scene import LEFT, RIGHT, BimanualScene, PhysicsConfig, RigConfig
@@ -137,7 +136,7 @@ class BimanualEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
             if not isinstance(physics, PhysicsConfig):
                 physics = self.task.physics(physics)
             if not isinstance(rig, RigConfig):
-                rig = build_config(RigConfig, rig)
+                rig = self.task.rig(rig)
         except (TypeError, ValueError) as exc:
             raise HdrilError(f"bad environment configuration: {exc}") from None
         self.render_mode = render_mode

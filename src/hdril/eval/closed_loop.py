@@ -20,6 +20,7 @@ from hdril.control import TrajectoryExecutor
 from hdril.data.schema import DatasetMeta
 from hdril.eval.projection import Projector
 from hdril.models.loading import load_checkpoint
+from hdril.sim.pushes import Push
 
 
 @dataclass
@@ -28,6 +29,7 @@ class ReplanJob:
     parameters: np.ndarray
     observed: np.ndarray  # (k, F): the demo's observed start states
     seed: int
+    push: Push | None = None  # a disturbance during execution (hdril.sim.pushes)
 
 
 @dataclass
@@ -44,7 +46,7 @@ def replan_rollout(
 ) -> ReplanResult:
     """Execute one start, re-projecting each primitive from the simulator's actual states."""
     projector.reseed(job.seed)
-    executor.reset(job.parameters)
+    executor.reset(job.parameters, job.push)
     observed = np.asarray(job.observed, dtype=np.float64)
     k = len(observed)
     choice = projector.choose(observed, 0)

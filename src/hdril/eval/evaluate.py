@@ -17,6 +17,7 @@ then hands them to ``hdril.eval.results.write_evaluation``, which owns the direc
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import shlex
 import sys
@@ -46,6 +47,8 @@ from hdril.models.loading import load_checkpoint
 from hdril.models.metrics import grouped_error, tick_error_cm
 from hdril.models.planner import Planner
 from hdril.run_dirs import run_of
+from hdril.sim.pushes import Push, PushRule, push_rng
+from hdril.sim.tasks import get_task, task_class
 
 
 @dataclass
@@ -69,6 +72,7 @@ class EvaluationRequest:
     gifs: int = 0
     max_starts: int | None = None
     task: str | None = None
+    pushes: int | None = None  # push seed (hdril.sim.pushes); None: undisturbed execution
     command: str = field(default_factory=lambda: shlex.join(["hdril", *sys.argv[1:]]))
 
     def check(self) -> None:
@@ -80,6 +84,8 @@ class EvaluationRequest:
             raise HdrilError(f"--gifs must be between 0 and 10000, got {self.gifs}")
         if not 0 <= self.seed <= 2**32 - 1:
             raise HdrilError(f"--seed must be between 0 and {2**32 - 1}, got {self.seed}")
+        if self.pushes is not None and not 0 <= self.pushes <= 2**32 - 1:
+            raise HdrilError(f"--pushes must be between 0 and {2**32 - 1}, got {self.pushes}")
         if self.max_starts is not None and self.max_starts < 1:
             raise HdrilError(f"--max-starts must be at least 1, got {self.max_starts}")
         if self.planner is not None and self.checkpoint is None:
@@ -180,6 +186,29 @@ class Executed:
     open_loop: list[RolloutResult]
     replanned: list[ReplanResult] | None
     frames: dict[int, list[np.ndarray]]  # test index -> GIF frames
+    pushes: list[Push] | None = None  # per start, what disturbed it (``--pushes``)
+
+
+def push_rule_of(meta: DatasetMeta) -> PushRule:
+    """The push rule of the task the data was generated with, or a clear error."""
+    try:
+        task = task_class(meta.task)
+    except ValueError as exc:
+        raise HdrilError(f"--pushes: {exc}") from None
+    if task.push_rule is None:
+        raise HdrilError(f"--pushes: task {meta.task!r} declares no pushes (no push_rule)")
+    return task.push_rule
+
+
+def draw_pushes(meta: DatasetMeta, index: np.ndarray, seed: int) -> list[Push]:
+    """Start ``index[i]``'s push under push seed ``seed``: the same for every model evaluated."""
+    push_rule_of(meta)
+    config = meta.generator_config
+    try:
+        task = get_task(config["task"], config.get("task_config"))
+        return [task.draw_push(push_rng(seed, int(i))) for i in index]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise HdrilError(f"--pushes: {exc}") from None
 
 
 StageProgress = Callable[[str, int, int], None]  # stage, done, total
@@ -227,8 +256,6 @@ def project(
             projections.append(projector.project(demos[i, :k], seed=request.seed + int(index[i])))
             if progress:
                 progress("project", i + 1, n)
-            if progress:
-                progress("project", i + 1, n)
         if not all(np.isfinite(p.executed).all() for p in projections):
             raise HdrilError(
                 f"{request.checkpoint}: the model's projections hold NaN or infinite values "
@@ -262,8 +289,15 @@ def execute(
     """Track every projection in the simulator: open loop, re-planned, and the GIFs asked for."""
     p, meta = projected, projected.meta
     jobs = p.jobs()
+    pushes = None if request.pushes is None else draw_pushes(meta, p.index, request.pushes)
     open_loop = list(
-        execute_many(meta, jobs, workers=request.workers, progress=_stage(progress, "open loop"))
+        execute_many(
+            meta,
+            jobs,
+            workers=request.workers,
+            progress=_stage(progress, "open loop"),
+            pushes=pushes,
+        )
     )
     replanned = None
     if request.replan and p.model is not None and p.model.per_primitive:
@@ -274,6 +308,7 @@ def execute(
                 p.parameters[i],
                 p.demos[i, : p.spec.observed],
                 request.seed + int(p.index[i]),
+                None if pushes is None else pushes[i],
             )
             for i in range(p.num_starts)
         ]
@@ -298,11 +333,12 @@ def execute(
             workers=request.workers,
             render=True,
             progress=_stage(progress, "gifs"),
+            pushes=None if pushes is None else pushes[: request.gifs],
         )
         for job, result in zip(jobs, rendered):
             if result.frames:
                 frames[job[0]] = result.frames
-    return Executed(open_loop, replanned, frames)
+    return Executed(open_loop, replanned, frames, pushes)
 
 
 def record(
@@ -339,6 +375,8 @@ def record(
             entry["sequence"] = [spec.primitive_names[q] for q in p.projections[i].sequence]
         if replanned is not None:
             entry["replanned_sequence"] = [spec.primitive_names[q] for q in replanned[i].sequence]
+        if executed.pushes is not None:
+            entry["push"] = executed.pushes[i].to_dict()
         rollouts.append(entry)
     success = {
         "open_loop": Rate(sum(r.success for r in open_loop), n).to_dict(),
@@ -346,10 +384,16 @@ def record(
         if replanned is None
         else Rate(sum(r.success for r in replanned), n).to_dict(),
     }
+    pushes = None
+    label = request.label or default_label(model, planner)
+    if request.pushes is not None:
+        rule = dataclasses.asdict(push_rule_of(p.meta))
+        pushes = {"seed": request.pushes, "rule": rule}
+        label = request.label or f"{label} (pushed)"
     return {
         "schema": results.SCHEMA,
         "task": p.meta.task,
-        "label": request.label or default_label(model, planner),
+        "label": label,
         "variant": catalog.EXPERT if model is None else catalog.variant_of(model),
         "uses_planner": planner is not None,
         "checkpoint": None if request.checkpoint is None else str(request.checkpoint),
@@ -360,6 +404,7 @@ def record(
         "num_starts": n,
         "samples": request.samples if model is not None else 0,
         "seed": request.seed,
+        "pushes": pushes,
         "errors": errors,
         "errors_by_primitive": by_primitive,
         "success": success,

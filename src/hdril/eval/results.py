@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from hdril.errors import HdrilError
-from hdril.eval.stats import wilson_interval
+from hdril.eval.stats import Rate, wilson_interval
 from hdril.jsonsafe import number_or_nan, write_json
 from hdril.models.catalog import is_reference
 from hdril.run_dirs import Curves, has_curves, load_curves, seed_name, train_seed
@@ -165,6 +165,7 @@ class EvalRun:
     wall_s: float | None
     study: str
     train_seed: int | None = None
+    push_seed: int | None = None  # the --pushes seed that disturbed the rollouts; None: none
     projections: Projections | None = None
     curves: Curves | None = None
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
@@ -419,8 +420,17 @@ def parse_run(data: Any, path: Path, study: str | None = None, where: str | None
         wall_s=_number(data.get("wall_s"), where, "wall_s", allow_none=True),
         study=study or path.parent.name or "runs",
         train_seed=train_seed(train_run),
+        push_seed=_push_seed(data.get("pushes"), where),
         raw=data,
     )
+
+
+def _push_seed(value: Any, where: str) -> int | None:
+    if value is None:
+        return None
+    if not isinstance(value, Mapping) or "seed" not in value:
+        raise HdrilError(f"{where}: 'pushes' must be null or an object with a 'seed'")
+    return int(_number(value["seed"], where, "pushes.seed") or 0)
 
 
 # -- writing ------------------------------------------------------------------------------------
@@ -504,7 +514,8 @@ def error_cell(mean: float, std: float, digits: int = 2) -> str:
     return "—" if math.isnan(mean) else f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
-def _pct(rate: SuccessRate | None) -> str:
+def success_cell(rate: SuccessRate | Rate | None) -> str:
+    """``97 % [93, 99] (124/127)``: rate, 95 % Wilson interval, count; an em dash for none."""
     if rate is None:
         return "—"
     low, high = rate.ci95
@@ -540,8 +551,8 @@ def comparison_table(runs: Sequence[EvalRun]) -> str:
             cells.append(error_cell(e.all_mean_cm, e.all_std_cm))
         acc = r.planner_accuracy
         cells += [
-            _pct(r.open_loop),
-            _pct(r.replanned),
+            success_cell(r.open_loop),
+            success_cell(r.replanned),
             "—" if acc is None else f"{100 * acc:.1f} %",
         ]
         rows.append([r.label + (EXECUTED_MARK if executed_errors(r) else ""), *cells])

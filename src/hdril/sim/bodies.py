@@ -110,8 +110,3 @@ class PlatformGeometry:
         box = Box(self.half_extents, rgba=(0.3, 0.45, 0.7, 1.0))
         position = (self.center_xy[0], self.center_xy[1], self.half_extents[2])
         return create_compound(client, [box], mass=0.0, position=position)
-
-    def contains_xy(self, x: float, y: float, margin: float = 0.0) -> bool:
-        cx, cy = self.center_xy
-        hx, hy, _ = self.half_extents
-        return abs(x - cx) <= hx - margin and abs(y - cy) <= hy - margin

@@ -13,6 +13,7 @@ import numpy as np
 
 from hdril.sim.geometry import canonical_quaternion
 from hdril.sim.primitives import ArmTarget, EpisodeContext
+from hdril.sim.pushes import Push, apply_push
 from hdril.sim.scene import LEFT, RIGHT, BimanualScene, PhysicsConfig, RigConfig
 from hdril.sim.seeding import demo_rng
 from hdril.sim.tasks import get_task
@@ -48,8 +49,14 @@ def home_targets(scene: BimanualScene) -> list[ArmTarget]:
     return [ArmTarget(*arm.grasp_pose()) for arm in scene.arms]
 
 
-def run_episode(task: Task, scene: BimanualScene, rng: np.random.Generator) -> Episode:
-    """Rebuild, sample a start from ``rng``, run the expert, record every tick, check success."""
+def run_episode(
+    task: Task, scene: BimanualScene, rng: np.random.Generator, push: Push | None = None
+) -> Episode:
+    """Rebuild, sample a start from ``rng``, run the expert, record every tick, check success.
+
+    ``push`` displaces an object before the tick it names; the expert's primitives plan from the
+    scene at their start, so a primitive after the push sees it (the reactive expert's bound).
+    """
     scene.rebuild()
     task.build(scene)
     parameters = task.sample_parameters(rng)
@@ -72,9 +79,11 @@ def run_episode(task: Task, scene: BimanualScene, rng: np.random.Generator) -> E
     targets = np.empty((total, 2, 7), dtype=np.float64)
     noise = task.action_noise
     t = 0
-    for primitive in primitives:
+    for index, primitive in enumerate(primitives):
         primitive.begin(ctx)
         for tick in range(primitive.ticks):
+            if push is not None and (push.primitive, push.tick) == (index, tick):
+                apply_push(scene, task.object_body(push.entity), push)
             commands = primitive.target(ctx, tick)
             ctx.commanded = commands
             for arm, command in enumerate(commands):
@@ -124,11 +133,14 @@ class DemoGenerator:
     ) -> None:
         self.task = get_task(task_name, task_config)
         self.scene = BimanualScene(
-            physics or self.task.physics(), rig or RigConfig(), gui=gui, visual=visual
+            physics or self.task.physics(), rig or self.task.rig(), gui=gui, visual=visual
         )
 
-    def run(self, root_seed: int, split: str, index: int, attempt: int) -> Episode:
-        return run_episode(self.task, self.scene, demo_rng(root_seed, split, index, attempt))
+    def run(
+        self, root_seed: int, split: str, index: int, attempt: int, push: Push | None = None
+    ) -> Episode:
+        rng = demo_rng(root_seed, split, index, attempt)
+        return run_episode(self.task, self.scene, rng, push)
 
     def close(self) -> None:
         self.scene.close()

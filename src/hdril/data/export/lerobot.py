@@ -73,6 +73,7 @@ ROBOT_TYPE = "bimanual_panda"
 TASK_STRINGS = {
     "table_lift": "lift the table onto the platform",
     "peg_in_hole": "insert the peg into the dock and lift the tables",
+    "table_lift_wide": "lift the table onto the platform, wherever each stands",
 }
 """The natural-language task of each hdril task (LeRobot's language-conditioned policies read
 it as ``item["task"]``)."""

@@ -8,10 +8,12 @@ from hdril.sim.config import build_config
 from hdril.sim.tasks.base import Success, Task
 from hdril.sim.tasks.peg_in_hole import PegInHoleConfig, PegInHoleTask
 from hdril.sim.tasks.table_lift import TableLiftConfig, TableLiftTask
+from hdril.sim.tasks.table_lift_wide import TableLiftWideConfig, TableLiftWideTask
 
 TASKS: dict[str, tuple[type[Task], type]] = {
     TableLiftTask.name: (TableLiftTask, TableLiftConfig),
     PegInHoleTask.name: (PegInHoleTask, PegInHoleConfig),
+    TableLiftWideTask.name: (TableLiftWideTask, TableLiftWideConfig),
 }
 
 

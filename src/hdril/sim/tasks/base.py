@@ -16,7 +16,8 @@ import numpy as np
 
 from hdril.sim.config import build_config
 from hdril.sim.primitives import TOP_DOWN, Primitive
-from hdril.sim.scene import BimanualScene, PhysicsConfig
+from hdril.sim.pushes import Push, PushRule, draw_push
+from hdril.sim.scene import BimanualScene, PhysicsConfig, RigConfig
 
 POSE_COMPONENTS = ("x", "y", "z", "qx", "qy", "qz", "qw")
 GRIPPER_NAMES = ("right_gripper", "left_gripper")
@@ -114,9 +115,17 @@ class Task(ABC):
     parameter_names: ClassVar[tuple[str, ...]]  # per-demo sampled values, start offsets first
     # PhysicsConfig fields this task changes from the defaults (a tick stays 0.1 s).
     default_physics: ClassVar[dict[str, Any]] = {}
+    # The task whose configs (``conf/<name>/``) and search spaces (``sweeps/<name>/``) this one
+    # uses; None: its own. Models read every size from the data, so a variant of a task with the
+    # same primitives shares its configs.
+    config_family: ClassVar[str | None] = None
+    # RigConfig fields this task changes from the defaults (e.g. more IK iterations for far reaches)
+    default_rig: ClassVar[dict[str, Any]] = {}
     # (right, left) gripper action of each primitive, what the scripted expert commands; the
     # closed-loop executor follows it. Empty: the task cannot be executed from predicted states.
     gripper_schedule: ClassVar[tuple[tuple[GripperAction, GripperAction], ...]] = ()
+    # What an evaluation may push, when and how far (``hdril.sim.pushes``); None: nothing.
+    push_rule: ClassVar[PushRule | None] = None
 
     def __init__(self, config: Any) -> None:
         self.config = config
@@ -129,6 +138,11 @@ class Task(ABC):
     @classmethod
     def feature_names(cls) -> tuple[str, ...]:
         return tuple(f"{e}.{c}" for e in cls.entity_names() for c in POSE_COMPONENTS)
+
+    @classmethod
+    def configs_name(cls) -> str:
+        """The folder name of this task's configs and search spaces."""
+        return cls.config_family or cls.name
 
     @classmethod
     def num_ticks(cls) -> int:
@@ -146,6 +160,11 @@ class Task(ABC):
     def physics(cls, overrides: dict[str, Any] | None = None) -> PhysicsConfig:
         """The task's physics: library defaults, then the task's own, then ``overrides``."""
         return build_config(PhysicsConfig, {**cls.default_physics, **(overrides or {})})
+
+    @classmethod
+    def rig(cls, overrides: dict[str, Any] | None = None) -> RigConfig:
+        """The task's rig: library defaults, then the task's own, then ``overrides``."""
+        return build_config(RigConfig, {**cls.default_rig, **(overrides or {})})
 
     def gripper_closed(self, primitive: int, tick: int) -> tuple[bool, bool]:
         """(right, left) close command on ``tick`` (0-based) of an execution of ``primitive``."""
@@ -169,6 +188,25 @@ class Task(ABC):
             for tick in range(length)
         ]
         return np.asarray(rows, dtype=np.int8).reshape(-1, 2)
+
+    def object_body(self, entity: str) -> int:
+        """The body id of object ``entity`` (one of ``object_names``)."""
+        if entity not in self.object_names:
+            raise ValueError(
+                f"task {self.name!r} has no object {entity!r}; objects: {list(self.object_names)}"
+            )
+        return self.object_bodies()[self.object_names.index(entity)]
+
+    def draw_push(self, rng: np.random.Generator) -> Push:
+        """One push under the task's ``push_rule``, drawn from ``rng``."""
+        if self.push_rule is None:
+            raise ValueError(f"task {self.name!r} declares no pushes (no push_rule)")
+        if self.push_rule.entity not in self.object_names:
+            raise ValueError(
+                f"task {self.name!r} pushes {self.push_rule.entity!r}, which is not one of its "
+                f"objects {list(self.object_names)}"
+            )
+        return draw_push(self.push_rule, self.primitive_names, self.primitive_ticks, rng)
 
     def describe(self) -> dict[str, Any]:
         """Everything needed to regenerate the data, for the dataset's metadata."""

@@ -14,10 +14,11 @@ from typing import ClassVar
 import numpy as np
 
 from hdril.sim.bodies import PlatformGeometry, TableGeometry, create_compound
-from hdril.sim.geometry import rotate, tilt_angle, yaw_quaternion
+from hdril.sim.geometry import rotate, tilt_angle, yaw_of, yaw_quaternion
 from hdril.sim.primitives import (
     CarryObject,
     EpisodeContext,
+    GoalFn,
     GraspPoint,
     Pose2,
     Primitive,
@@ -144,26 +145,49 @@ class TableLiftTask(Task):
         )
         scene.place_body(self.table, position, yaw_quaternion(float(yaw)))
 
+    @property
+    def lifted_z(self) -> float:
+        """Height of the table's frame while carried."""
+        return self.config.table.rest_height + self.config.lift_height
+
     def primitives(self, scene: BimanualScene, parameters: np.ndarray) -> list[Primitive]:
         cfg = self.config
+        place_dx, place_dy = parameters[5:7]
+        over = np.array(
+            [
+                cfg.platform.center_xy[0] + place_dx,
+                cfg.platform.center_xy[1] + place_dy,
+                self.lifted_z,
+            ]
+        )
+
+        def forward(ctx: EpisodeContext, start: Pose2) -> Pose2:
+            return Pose2(over, start.yaw)
+
+        return self.expert_chain(parameters, forward)
+
+    def expert_chain(
+        self,
+        parameters: np.ndarray,
+        extend_goal: GoalFn,
+        *,
+        pregrasp_height: float = 0.06,
+        retract_rise: float = 0.08,
+    ) -> list[Primitive]:
+        """grasp, move, lift, extend (to ``extend_goal``), place, retract: the expert's chain."""
+        cfg = self.config
         right, left = cfg.table.handle_offsets
-        grasp_dz_right, grasp_dz_left, place_dx, place_dy = parameters[3:7]
+        grasp_dz_right, grasp_dz_left = parameters[3:5]
         floor_z = cfg.table.rest_height
         platform_z = cfg.platform.top_height + cfg.table.rest_height + cfg.place_gap
         canonical = np.array([*cfg.canonical_xy, floor_z + cfg.move_clearance])
-        lifted_z = floor_z + cfg.lift_height
-        over = np.array(
-            [cfg.platform.center_xy[0] + place_dx, cfg.platform.center_xy[1] + place_dy, lifted_z]
-        )
+        lifted_z = self.lifted_z
 
         def to_canonical(ctx: EpisodeContext, start: Pose2) -> Pose2:
             return Pose2(canonical, 0.0)
 
         def up(ctx: EpisodeContext, start: Pose2) -> Pose2:
             return Pose2(np.array([*start.position[:2], lifted_z]), start.yaw)
-
-        def forward(ctx: EpisodeContext, start: Pose2) -> Pose2:
-            return Pose2(over, start.yaw)
 
         def down(ctx: EpisodeContext, start: Pose2) -> Pose2:
             return Pose2(np.array([*start.position[:2], platform_z]), start.yaw)
@@ -174,12 +198,12 @@ class TableLiftTask(Task):
             GraspPoint(self.table, left, float(grasp_dz_left)),
         )
         return [
-            ReachAndGrasp("grasp", t[0], points),
+            ReachAndGrasp("grasp", t[0], points, pregrasp_height=pregrasp_height),
             CarryObject("move", t[1], self.table, to_canonical),
             CarryObject("lift", t[2], self.table, up),
-            CarryObject("extend", t[3], self.table, forward),
+            CarryObject("extend", t[3], self.table, extend_goal),
             CarryObject("place", t[4], self.table, down, release_ticks=cfg.release_ticks),
-            Retract("retract", t[5]),
+            Retract("retract", t[5], rise=retract_rise),
         ]
 
     def check_success(self, scene: BimanualScene) -> Success:
@@ -191,9 +215,13 @@ class TableLiftTask(Task):
         if tilt > cfg.success_max_tilt:
             return Success(False, f"table tilted {math.degrees(tilt):.1f} deg")
         top = cfg.platform.top_height
+        platform_position, platform_orientation = scene.body_pose(self.platform)
+        into_platform = yaw_quaternion(-yaw_of(platform_orientation))
+        hx, hy, _ = cfg.platform.half_extents
         for i, foot in enumerate(cfg.table.leg_foot_offsets):
             x, y, z = position + rotate(orientation, np.asarray(foot))
-            if not cfg.platform.contains_xy(x, y):
+            local = rotate(into_platform, np.array([x, y, 0.0]) - platform_position)
+            if abs(local[0]) > hx or abs(local[1]) > hy:
                 return Success(False, f"leg {i} off the platform at ({x:.3f}, {y:.3f})")
             if abs(z - top) > cfg.success_height_tolerance:
                 return Success(False, f"leg {i} at height {z:.3f}, platform top {top:.3f}")

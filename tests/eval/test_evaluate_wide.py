@@ -1,0 +1,49 @@
+"""The wide table-lift task through the whole pipeline with no special case: data with an extra
+entity, the shared configs, training, HDR-IL's re-planned rollouts under pushes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hdril.cli import main as hdril
+from hdril.training import main as lightning
+from tests.conftest import make_dataset
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_hdr_il_trains_on_the_wide_task_and_is_evaluated_under_pushes(tmp_path: Path) -> None:
+    train = make_dataset(tmp_path / "train.h5", "table_lift_wide", "train", 6)
+    test = make_dataset(tmp_path / "test.h5", "table_lift_wide", "test", 2)
+    runs = tmp_path / "runs"
+    checkpoints = {}
+    for name in ("resint_multi", "planner"):
+        args = [
+            "fit", "-c", str(ROOT / f"conf/table_lift/{name}.yaml"),
+            "-c", str(ROOT / "conf/scale/small.yaml"),
+            "--model.init_args.hidden_size", "16", "--trainer.max_epochs", "2",
+            "--data.train_path", str(train), "--data.test_path", str(test),
+            "--data.batch_size", "4", "--run_root", str(runs),
+        ]  # fmt: skip
+        assert lightning(args) == 0
+        run = runs / "table_lift_wide" / name / "seed0"
+        checkpoints[name] = run / "checkpoints" / "best.ckpt"
+        assert checkpoints[name].is_file()
+    out = tmp_path / "eval"
+    code = hdril(
+        [
+            "evaluate", "--task", "table_lift_wide", "--ckpt", str(checkpoints["resint_multi"]),
+            "--planner", str(checkpoints["planner"]), "--test", str(test), "--samples", "2",
+            "--pushes", "7", "--out", str(out), "--quiet",
+        ]
+    )  # fmt: skip
+    assert code == 0
+    result = json.loads((out / "evaluation.json").read_text())
+    assert result["label"] == "HDR-IL (pushed)" and result["task"] == "table_lift_wide"
+    assert result["success"]["replanned"]["trials"] == 2
+    assert all(r["push"]["entity"] == "platform" for r in result["rollouts"])
+    with np.load(out / "projections.npz") as npz:
+        assert npz["mean"].shape == (2, 70, 28)
