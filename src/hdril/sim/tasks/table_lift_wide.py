@@ -1,19 +1,24 @@
-"""Table lift with wide starts and the goal in the state: a variant that can tell models apart.
+"""Table lift with wide starts, the goal in the state and pushes: a variant meant to tell models
+apart.
 
 In the paper-faithful task the start varies by a small translation and +-8 degrees of heading,
 so the handle positions are nearly linear in the start, and after *move* every primitive is the
 same for all episodes. A ridge regression from the first state then predicts the whole demo
 about as well as any model. Here:
 
-- the heading spans +-60 degrees, so the handle positions are a clearly non-linear function of the
-  start (the handle offset turns with the sine and cosine of the heading), over the paper's
-  translation region, but only where both arms reach both handles (a start out of reach is
-  redrawn from the same generator, so the distribution stays seeded);
+- the heading spans +-60 degrees (the handle offset turns with the sine and cosine of the
+  heading) over the paper's translation region, but only where both arms reach both handles (a
+  start out of reach is redrawn from the same generator, so the distribution stays seeded);
 - the platform's pose (position and heading) is drawn per episode and recorded in the state as
   the entity ``platform``: *extend* and *place* depend on the episode too, and a policy that reads
   the platform's pose again after a disturbance can still succeed.
 
 The primitive sequence is the faithful task's, so every model and the planner apply unchanged.
+
+Measured (docs/results/table_lift_wide.md): undisturbed, ridge regression still succeeds on
+126/127 starts, because the state records the heading as a quaternion and a handle's offset is
+linear in its (qz, qw) to within about a centimetre over +-60 degrees. The pushes
+(``push_rule``) are what open-loop predictions cannot survive.
 """
 
 from __future__ import annotations
