@@ -88,3 +88,20 @@ def synthetic_peg(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def study(tmp_path: Path) -> Path:
     """Expert, GRU-GRU and HDR-IL evaluation dirs (with fake training runs) in one folder."""
     return fabricate_study(tmp_path)
+
+
+def fit_tiny(name: str, train: Path, test: Path, runs: Path, task: str, epochs: int) -> Path:
+    """A seconds-long ``hdril fit`` of ``conf/table_lift/<name>.yaml`` at hidden 16: a real,
+    poor checkpoint. Returns its best checkpoint (under ``runs/<task>/<name>/seed0``)."""
+    from hdril.training import main as lightning
+
+    root = Path(__file__).resolve().parents[1]
+    args = [
+        "fit", "-c", str(root / f"conf/table_lift/{name}.yaml"),
+        "-c", str(root / "conf/scale/small.yaml"),
+        "--model.init_args.hidden_size", "16", "--trainer.max_epochs", str(epochs),
+        "--data.train_path", str(train), "--data.test_path", str(test),
+        "--data.batch_size", "4", "--run_root", str(runs),
+    ]  # fmt: skip
+    assert lightning(args) == 0
+    return runs / task / name / "seed0" / "checkpoints" / "best.ckpt"

@@ -14,7 +14,7 @@ from hdril.data.datamodule import DemoDataModule
 from hdril.errors import HdrilError
 from hdril.eval.evaluate import EvaluationRequest, default_label, error_table, evaluate
 from hdril.eval.stats import Rate, wilson_interval
-from hdril.training import main as lightning
+from tests.conftest import fit_tiny
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -50,15 +50,7 @@ def trained(table_lift_train: Path, table_lift_test: Path, tmp_path_factory) -> 
     runs = tmp_path_factory.mktemp("runs")
     out = {}
     for name in ("resint_multi", "planner", "gru_gru"):
-        args = [
-            "fit", "-c", str(ROOT / f"conf/table_lift/{name}.yaml"),
-            "-c", str(ROOT / "conf/scale/small.yaml"),
-            "--model.init_args.hidden_size", "16", "--trainer.max_epochs", "3",
-            "--data.train_path", str(table_lift_train), "--data.test_path", str(table_lift_test),
-            "--data.batch_size", "4", "--run_root", str(runs),
-        ]  # fmt: skip
-        assert lightning(args) == 0
-        out[name] = runs / "table_lift" / name / "seed0" / "checkpoints" / "best.ckpt"
+        out[name] = fit_tiny(name, table_lift_train, table_lift_test, runs, "table_lift", 3)
     return out
 
 

@@ -9,10 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from hdril.cli import main as hdril
-from hdril.training import main as lightning
-from tests.conftest import make_dataset
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.conftest import fit_tiny, make_dataset
 
 
 def test_hdr_il_trains_on_the_wide_task_and_is_evaluated_under_pushes(tmp_path: Path) -> None:
@@ -21,16 +18,7 @@ def test_hdr_il_trains_on_the_wide_task_and_is_evaluated_under_pushes(tmp_path: 
     runs = tmp_path / "runs"
     checkpoints = {}
     for name in ("resint_multi", "planner"):
-        args = [
-            "fit", "-c", str(ROOT / f"conf/table_lift/{name}.yaml"),
-            "-c", str(ROOT / "conf/scale/small.yaml"),
-            "--model.init_args.hidden_size", "16", "--trainer.max_epochs", "2",
-            "--data.train_path", str(train), "--data.test_path", str(test),
-            "--data.batch_size", "4", "--run_root", str(runs),
-        ]  # fmt: skip
-        assert lightning(args) == 0
-        run = runs / "table_lift_wide" / name / "seed0"
-        checkpoints[name] = run / "checkpoints" / "best.ckpt"
+        checkpoints[name] = fit_tiny(name, train, test, runs, "table_lift_wide", 2)
         assert checkpoints[name].is_file()
     out = tmp_path / "eval"
     code = hdril(
