@@ -91,13 +91,15 @@ def study(tmp_path: Path) -> Path:
 
 
 def fit_tiny(name: str, train: Path, test: Path, runs: Path, task: str, epochs: int) -> Path:
-    """A seconds-long ``hdril fit`` of ``conf/table_lift/<name>.yaml`` at hidden 16: a real,
-    poor checkpoint. Returns its best checkpoint (under ``runs/<task>/<name>/seed0``)."""
+    """A seconds-long ``hdril fit`` of the task's ``conf/<family>/<name>.yaml`` at hidden 16: a
+    real, poor checkpoint. Returns its best checkpoint (under ``runs/<task>/<name>/seed0``)."""
+    from hdril.sim.tasks import task_class
     from hdril.training import main as lightning
 
     root = Path(__file__).resolve().parents[1]
+    family = task_class(task).configs_name()
     args = [
-        "fit", "-c", str(root / f"conf/table_lift/{name}.yaml"),
+        "fit", "-c", str(root / f"conf/{family}/{name}.yaml"),
         "-c", str(root / "conf/scale/small.yaml"),
         "--model.init_args.hidden_size", "16", "--trainer.max_epochs", str(epochs),
         "--data.train_path", str(train), "--data.test_path", str(test),

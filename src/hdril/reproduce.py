@@ -83,15 +83,15 @@ class Scale:
 
 SCALES = {
     "small": Scale(
-        {"table_lift": 48, "table_lift_wide": 48, "peg_in_hole": 16},
-        {"table_lift": 10, "table_lift_wide": 10, "peg_in_hole": 4},
+        {"table_lift": 48, "table_lift_wide": 48, "peg_in_hole": 16, "peg_in_hole_wide": 16},
+        {"table_lift": 10, "table_lift_wide": 10, "peg_in_hole": 4, "peg_in_hole_wide": 4},
         "scale/small.yaml",
         "scale/small.yaml",
         tune_budget="00:00:00:15",
     ),
     "demo": Scale(
-        {"table_lift": 800, "table_lift_wide": 800, "peg_in_hole": 200},
-        {"table_lift": 20, "table_lift_wide": 20, "peg_in_hole": 10},
+        {"table_lift": 800, "table_lift_wide": 800, "peg_in_hole": 200, "peg_in_hole_wide": 200},
+        {"table_lift": 20, "table_lift_wide": 20, "peg_in_hole": 10, "peg_in_hole_wide": 10},
         "scale/demo.yaml",
         "scale/demo_planner.yaml",
         # 1,000 steps per model (conf/scale/demo.yaml); the times are caps for a busy machine
@@ -100,8 +100,13 @@ SCALES = {
         tune_budget="00:00:01:00",
     ),
     "paper": Scale(
-        {"table_lift": 2500, "table_lift_wide": 2500, "peg_in_hole": 4700},
-        {"table_lift": 127, "table_lift_wide": 127, "peg_in_hole": 281},
+        {
+            "table_lift": 2500,
+            "table_lift_wide": 2500,
+            "peg_in_hole": 4700,
+            "peg_in_hole_wide": 4700,
+        },
+        {"table_lift": 127, "table_lift_wide": 127, "peg_in_hole": 281, "peg_in_hole_wide": 281},
         "scale/paper.yaml",
         "scale/paper_planner.yaml",
         # Every dynamics row the same 10 minutes of the whole machine (the fair protocol); in

@@ -166,6 +166,10 @@ def test_the_simulator_config_comes_from_the_dataset(table_lift, peg) -> None:
         TrajectoryExecutor.from_config({})
     with pytest.raises(HdrilError, match="lift_hieght"):
         TrajectoryExecutor.from_config({"task": "table_lift", "task_config": {"lift_hieght": 1}})
+    with pytest.raises(HdrilError, match="unknown task 'stack'"):
+        TrajectoryExecutor("stack")
+    with pytest.raises(HdrilError, match=r"bad rig configuration: .*ik_iterations"):
+        TrajectoryExecutor("table_lift_wide", rig={"ik_iterations": 0})
 
 
 def test_rendering_gives_one_frame_per_tick(table_lift_demos) -> None:

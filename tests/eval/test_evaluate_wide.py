@@ -1,5 +1,5 @@
-"""The wide table-lift task through the whole pipeline with no special case: data with an extra
-entity, the shared configs, training, HDR-IL's re-planned rollouts under pushes."""
+"""The wide tasks through the whole pipeline with no special case: data with an extra entity,
+the faithful task's configs, training, HDR-IL's re-planned rollouts under pushes."""
 
 from __future__ import annotations
 
@@ -7,31 +7,38 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from hdril.cli import main as hdril
 from tests.conftest import fit_tiny, make_dataset
 
 
-def test_hdr_il_trains_on_the_wide_task_and_is_evaluated_under_pushes(tmp_path: Path) -> None:
-    train = make_dataset(tmp_path / "train.h5", "table_lift_wide", "train", 6)
-    test = make_dataset(tmp_path / "test.h5", "table_lift_wide", "test", 2)
+@pytest.mark.parametrize(
+    ("task", "shape", "pushed"),
+    [("table_lift_wide", (70, 28), "platform"), ("peg_in_hole_wide", (130, 35), "table1")],
+)
+def test_hdr_il_trains_on_a_wide_task_and_is_evaluated_under_pushes(
+    tmp_path: Path, task: str, shape: tuple[int, int], pushed: str
+) -> None:
+    train = make_dataset(tmp_path / "train.h5", task, "train", 6)
+    test = make_dataset(tmp_path / "test.h5", task, "test", 2)
     runs = tmp_path / "runs"
     checkpoints = {}
     for name in ("resint_multi", "planner"):
-        checkpoints[name] = fit_tiny(name, train, test, runs, "table_lift_wide", 2)
+        checkpoints[name] = fit_tiny(name, train, test, runs, task, 2)
         assert checkpoints[name].is_file()
     out = tmp_path / "eval"
     code = hdril(
         [
-            "evaluate", "--task", "table_lift_wide", "--ckpt", str(checkpoints["resint_multi"]),
+            "evaluate", "--task", task, "--ckpt", str(checkpoints["resint_multi"]),
             "--planner", str(checkpoints["planner"]), "--test", str(test), "--samples", "2",
             "--pushes", "7", "--out", str(out), "--quiet",
         ]
     )  # fmt: skip
     assert code == 0
     result = json.loads((out / "evaluation.json").read_text())
-    assert result["label"] == "HDR-IL (pushed)" and result["task"] == "table_lift_wide"
+    assert result["label"] == "HDR-IL (pushed)" and result["task"] == task
     assert result["success"]["replanned"]["trials"] == 2
-    assert all(r["push"]["entity"] == "platform" for r in result["rollouts"])
+    assert all(r["push"]["entity"] == pushed for r in result["rollouts"])
     with np.load(out / "projections.npz") as npz:
-        assert npz["mean"].shape == (2, 70, 28)
+        assert npz["mean"].shape == (2, *shape)

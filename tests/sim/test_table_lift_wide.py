@@ -10,6 +10,7 @@ import pytest
 from hdril.data.generate import GeneratorSpec
 from hdril.sim.episode import DemoGenerator
 from hdril.sim.geometry import yaw_of
+from hdril.sim.scene import RigConfig
 from hdril.sim.seeding import demo_rng
 from hdril.sim.tasks import get_task, task_class
 from hdril.sim.tasks.table_lift import TableLiftTask
@@ -99,6 +100,22 @@ def test_the_task_raises_the_ik_iterations_and_the_faithful_one_does_not() -> No
     assert TableLiftWideTask.rig({"ik_iterations": 7}).ik_iterations == 7
     resolved = GeneratorSpec("table_lift_wide").resolved()
     assert resolved["rig"]["ik_iterations"] == 40
+
+
+def test_the_reach_rule_reads_the_rig_the_demos_are_made_with() -> None:
+    back = RigConfig(arm_x=-0.25, ik_iterations=40)
+    moved = get_task("table_lift_wide", rig=back)
+    default = get_task("table_lift_wide")
+    assert moved.rig_config is back and default.rig_config == TableLiftWideTask.rig()
+    draws = [moved.sample_parameters(demo_rng(0, "train", i, 0)) for i in range(100)]
+    usual = [default.sample_parameters(demo_rng(0, "train", i, 0)) for i in range(100)]
+    assert all(moved.reachable(*p[:3]) for p in draws)
+    assert any(not moved.reachable(*p[:3]) for p in usual), "arms 25 cm back reach less"
+    generator = DemoGenerator("table_lift_wide", rig=back)
+    try:
+        assert generator.task.rig_config is back and generator.scene.rig is back
+    finally:
+        generator.close()
 
 
 def test_expert_lifts_a_widely_turned_table_onto_the_drawn_platform(

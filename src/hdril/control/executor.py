@@ -31,11 +31,10 @@ import numpy as np
 from hdril.control.tracking import ArmTracker, Tracking
 from hdril.envs.bimanual import BimanualEnv, check_parameters, make_action, with_ik_iterations
 from hdril.errors import HdrilError
-from hdril.sim.config import build_config
 from hdril.sim.pushes import Push, apply_push
 from hdril.sim.render import Camera
 from hdril.sim.scene import PhysicsConfig, RigConfig
-from hdril.sim.tasks import TASKS
+from hdril.sim.tasks import task_class
 from hdril.sim.tasks.base import Success, Task
 
 GRIPPERS = 2
@@ -139,8 +138,11 @@ class TrajectoryExecutor:
         tracking = tracking or Tracking()
         if not isinstance(rig, RigConfig):
             try:
-                defaults = TASKS[task][0].default_rig if task in TASKS else {}
-                rig = build_config(RigConfig, {**defaults, **(rig or {})})
+                task_cls = task_class(task)
+            except ValueError as exc:
+                raise HdrilError(str(exc)) from None
+            try:
+                rig = task_cls.rig(rig)
             except (TypeError, ValueError) as exc:
                 raise HdrilError(f"bad rig configuration: {exc}") from None
         self.env = BimanualEnv(

@@ -28,6 +28,7 @@ ENV_IDS = {
     "table_lift": "hdril/TableLift-v0",
     "peg_in_hole": "hdril/PegInHole-v0",
     "table_lift_wide": "hdril/TableLiftWide-v0",
+    "peg_in_hole_wide": "hdril/PegInHoleWide-v0",
 }
 
 

@@ -26,7 +26,7 @@ from hdril.errors import HdrilError
 from hdril.sim.episode import read_state
 from hdril.sim.render import Camera
 from hdril.sim.scene import LEFT, RIGHT, BimanualScene, PhysicsConfig, RigConfig
-from hdril.sim.tasks import get_task
+from hdril.sim.tasks import get_task, task_class
 from hdril.sim.tasks.base import POSE_COMPONENTS, Success, Task
 
 ARMS = ("right", "left")
@@ -132,11 +132,12 @@ class BimanualEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise HdrilError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         try:
-            self.task = get_task(task, task_config)
+            task_cls = task_class(task)
             if not isinstance(physics, PhysicsConfig):
-                physics = self.task.physics(physics)
+                physics = task_cls.physics(physics)
             if not isinstance(rig, RigConfig):
-                rig = self.task.rig(rig)
+                rig = task_cls.rig(rig)
+            self.task = get_task(task, task_config, rig)
         except (TypeError, ValueError) as exc:
             raise HdrilError(f"bad environment configuration: {exc}") from None
         self.render_mode = render_mode

@@ -53,6 +53,30 @@ def create_compound(
     return body
 
 
+def create_marker(
+    client: BulletClient,
+    boxes: list[Box],
+    *,
+    position: Vec3,
+    orientation: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0),
+) -> int:
+    """A static body that is only seen, never touched: a goal drawn on the floor whose pose is
+    recorded in the state like any object's."""
+    visual = client.createVisualShapeArray(
+        shapeTypes=[pybullet.GEOM_BOX] * len(boxes),
+        halfExtents=[b.half_extents for b in boxes],
+        visualFramePositions=[b.offset for b in boxes],
+        rgbaColors=[b.rgba for b in boxes],
+    )
+    return client.createMultiBody(
+        baseMass=0.0,
+        baseCollisionShapeIndex=-1,
+        baseVisualShapeIndex=visual,
+        basePosition=position,
+        baseOrientation=orientation,
+    )
+
+
 @dataclass(frozen=True)
 class TableGeometry:
     """A small table: top, four legs and a handle bar sticking out of each short side.

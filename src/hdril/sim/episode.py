@@ -16,7 +16,7 @@ from hdril.sim.primitives import ArmTarget, EpisodeContext
 from hdril.sim.pushes import Push, apply_push
 from hdril.sim.scene import LEFT, RIGHT, BimanualScene, PhysicsConfig, RigConfig
 from hdril.sim.seeding import demo_rng
-from hdril.sim.tasks import get_task
+from hdril.sim.tasks import get_task, task_class
 from hdril.sim.tasks.base import Task
 
 
@@ -131,10 +131,9 @@ class DemoGenerator:
         gui: bool = False,
         visual: bool = False,
     ) -> None:
-        self.task = get_task(task_name, task_config)
-        self.scene = BimanualScene(
-            physics or self.task.physics(), rig or self.task.rig(), gui=gui, visual=visual
-        )
+        rig = rig or task_class(task_name).rig()
+        self.task = get_task(task_name, task_config, rig)
+        self.scene = BimanualScene(physics or self.task.physics(), rig, gui=gui, visual=visual)
 
     def run(
         self, root_seed: int, split: str, index: int, attempt: int, push: Push | None = None

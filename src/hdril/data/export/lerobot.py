@@ -74,6 +74,7 @@ TASK_STRINGS = {
     "table_lift": "lift the table onto the platform",
     "peg_in_hole": "insert the peg into the dock and lift the tables",
     "table_lift_wide": "lift the table onto the platform, wherever each stands",
+    "peg_in_hole_wide": "join the tables at the marked spot with the peg in the dock and lift them",
 }
 """The natural-language task of each hdril task (LeRobot's language-conditioned policies read
 it as ``item["task"]``)."""

@@ -8,6 +8,7 @@ names, primitive names and lengths, phases) from the class.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from enum import Enum
 from typing import Any, ClassVar
@@ -103,6 +104,25 @@ def release_at_end(ticks: int | str) -> GripperAction:
     return GripperAction(Grip.RELEASE_AT_END, ticks)
 
 
+MAX_REDRAWS = 1000
+
+
+def redraw_until(
+    draw: Callable[[], np.ndarray], admissible: Callable[[np.ndarray], bool], *, failure: str
+) -> np.ndarray:
+    """The first of ``draw``'s start parameters that ``admissible`` accepts.
+
+    A start a task's rules exclude (out of reach, colliding) is drawn again from the same
+    generator, so the accepted starts stay a seeded distribution; ``failure`` says why none was
+    found in ``MAX_REDRAWS`` draws.
+    """
+    for _ in range(MAX_REDRAWS):
+        parameters = draw()
+        if admissible(parameters):
+            return parameters
+    raise ValueError(f"no start {failure} in {MAX_REDRAWS} draws")
+
+
 class Task(ABC):
     """A bimanual task with a fixed sequence of named primitives of fixed lengths."""
 
@@ -127,8 +147,10 @@ class Task(ABC):
     # What an evaluation may push, when and how far (``hdril.sim.pushes``); None: nothing.
     push_rule: ClassVar[PushRule | None] = None
 
-    def __init__(self, config: Any) -> None:
+    def __init__(self, config: Any, rig: RigConfig | None = None) -> None:
         self.config = config
+        # the rig the demos are made with: start rules that depend on the arms' placement read it
+        self.rig_config = rig if rig is not None else type(self).rig()
 
     # -- layout, derived from the class attributes ---------------------------------------------
     @classmethod

@@ -360,11 +360,18 @@ class PegInHoleTask(Task):
             yaw_quaternion(yaw2),
         )
 
+    def meeting_spots(
+        self, parameters: np.ndarray
+    ) -> tuple[tuple[float, float], tuple[float, float], float]:
+        """Where tables 1 and 2 are positioned (x, y) and the heading they meet at."""
+        c1, c2 = self.config.canonical_xy()
+        return c1, c2, 0.0
+
     def primitives(self, scene: BimanualScene, parameters: np.ndarray) -> list[Primitive]:
         cfg = self.config
         dz1, dz2, dz_right, dz_left = (float(v) for v in parameters[6:10])
         p1x, p1y, p2x, p2y = (float(v) for v in parameters[10:14])
-        (c1x, c1y), (c2x, c2y) = cfg.canonical_xy()
+        (c1x, c1y), (c2x, c2y), heading = self.meeting_spots(parameters)
         floor_z = cfg.peg_table.rest_height  # both tables share the leg length
         spot1 = np.array([c1x + p1x, c1y + p1y, floor_z + cfg.move_clearance])
         spot2 = np.array([c2x + p2x, c2y + p2y, floor_z + cfg.move_clearance])
@@ -374,7 +381,7 @@ class PegInHoleTask(Task):
 
         def to_spot(spot: np.ndarray) -> GoalFn:
             def goal(ctx: EpisodeContext, start: Pose2) -> Pose2:
-                return Pose2(spot, 0.0)
+                return Pose2(spot, heading)
 
             return goal
 
@@ -388,8 +395,8 @@ class PegInHoleTask(Task):
             }
 
         def meet(depth: float) -> PairGoalFn:
-            """Both tables squared to yaw 0 and moved, sharing the way, so that the peg tip ends on
-            the slot's axis ``depth`` past its mouth (negative: short of it).
+            """Both tables squared to the meeting heading and moved, sharing the way, so that the
+            peg tip ends on the slot's axis ``depth`` past its mouth (negative: short of it).
 
             Measured tip and slot positions are used, so the tilt and sag of the tables under
             load (each hangs from one handle) are compensated, not just their frames lined up.
@@ -397,8 +404,8 @@ class PegInHoleTask(Task):
 
             def goal(ctx: EpisodeContext, starts: dict[int, Pose2]) -> dict[int, Pose2]:
                 (p1, q1), (p2, q2) = ctx.scene.body_pose(t1), ctx.scene.body_pose(t2)
-                square1 = quaternion_multiply(yaw_quaternion(-starts[RIGHT].yaw), q1)
-                square2 = quaternion_multiply(yaw_quaternion(-starts[LEFT].yaw), q2)
+                square1 = quaternion_multiply(yaw_quaternion(heading - starts[RIGHT].yaw), q1)
+                square2 = quaternion_multiply(yaw_quaternion(heading - starts[LEFT].yaw), q2)
                 tip = rotate(square1, np.asarray(cfg.peg_table.peg_tip))
                 cx, _, cz = cfg.dock_table.slot_center
                 slot = rotate(square2, np.array([cx, cfg.dock_table.mouth_y + depth, cz]))
@@ -408,7 +415,7 @@ class PegInHoleTask(Task):
                 g1 = (total + slot - tip) / 2.0
                 g2 = (total - slot + tip) / 2.0
                 g1[0] += cfg.connect_offset_x
-                return {RIGHT: Pose2(g1, 0.0), LEFT: Pose2(g2, 0.0)}
+                return {RIGHT: Pose2(g1, heading), LEFT: Pose2(g2, heading)}
 
             return goal
 

@@ -37,10 +37,8 @@ from hdril.sim.primitives import (
 )
 from hdril.sim.pushes import PushRule
 from hdril.sim.scene import BimanualScene, RigConfig
-from hdril.sim.tasks.base import check_config
+from hdril.sim.tasks.base import check_config, redraw_until
 from hdril.sim.tasks.table_lift import TableLiftConfig, TableLiftTask
-
-MAX_REDRAWS = 1000
 
 
 @dataclass(frozen=True)
@@ -116,7 +114,7 @@ class TableLiftWideTask(TableLiftTask):
 
     def reachable(self, dx: float, dy: float, yaw: float, rig: RigConfig | None = None) -> bool:
         """Each handle of this start within ``reach`` of its arm's base (right arm at -y)."""
-        rig = rig or self.rig()
+        rig = rig or self.rig_config
         bases = np.array([[rig.arm_x, -rig.arm_y], [rig.arm_x, rig.arm_y]])
         distances = np.linalg.norm(self.handle_positions(dx, dy, yaw) - bases, axis=1)
         nearest, farthest = self.config.reach
@@ -146,20 +144,22 @@ class TableLiftWideTask(TableLiftTask):
 
     def sample_parameters(self, rng: np.random.Generator) -> np.ndarray:
         cfg = self.config
-        for _ in range(MAX_REDRAWS):
-            start = super().sample_parameters(rng)
+        sample_start = super().sample_parameters
+
+        def draw() -> np.ndarray:
+            start = sample_start(rng)
             platform = [
                 rng.uniform(*cfg.platform_dx),
                 rng.uniform(*cfg.platform_dy),
                 rng.uniform(*cfg.platform_yaw),
             ]
-            parameters = np.concatenate([start, platform])
-            if self.reachable(*start[:3]) and self.clear_of_platform(parameters):
-                return parameters
-        raise ValueError(
-            f"no start within reach {cfg.reach} m and clear of the platform in {MAX_REDRAWS} "
-            f"draws: the start region {cfg.start_dx} x {cfg.start_dy} x {cfg.start_yaw} lies "
-            "outside the arms' reach or on the platform"
+            return np.concatenate([start, platform])
+
+        return redraw_until(
+            draw,
+            lambda p: self.reachable(*p[:3]) and self.clear_of_platform(p),
+            failure=f"within reach {cfg.reach} m and clear of the platform (start region "
+            f"{cfg.start_dx} x {cfg.start_dy} x {cfg.start_yaw})",
         )
 
     def platform_pose(self, parameters: np.ndarray) -> tuple[np.ndarray, float]:
