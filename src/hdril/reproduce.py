@@ -72,6 +72,7 @@ def _is_duration(text: str) -> bool:
 class Scale:
     """Data sizes, the overlay configs laid on each variant's config, and time budgets."""
 
+    # by config family (``Task.configs_name``): a task's variants share their family's sizes
     train_demos: dict[str, int]
     test_demos: dict[str, int]
     profile: str  # overlay of the dynamics variants' configs
@@ -83,15 +84,15 @@ class Scale:
 
 SCALES = {
     "small": Scale(
-        {"table_lift": 48, "table_lift_wide": 48, "peg_in_hole": 16, "peg_in_hole_wide": 16},
-        {"table_lift": 10, "table_lift_wide": 10, "peg_in_hole": 4, "peg_in_hole_wide": 4},
+        {"table_lift": 48, "peg_in_hole": 16},
+        {"table_lift": 10, "peg_in_hole": 4},
         "scale/small.yaml",
         "scale/small.yaml",
         tune_budget="00:00:00:15",
     ),
     "demo": Scale(
-        {"table_lift": 800, "table_lift_wide": 800, "peg_in_hole": 200, "peg_in_hole_wide": 200},
-        {"table_lift": 20, "table_lift_wide": 20, "peg_in_hole": 10, "peg_in_hole_wide": 10},
+        {"table_lift": 800, "peg_in_hole": 200},
+        {"table_lift": 20, "peg_in_hole": 10},
         "scale/demo.yaml",
         "scale/demo_planner.yaml",
         # 1,000 steps per model (conf/scale/demo.yaml); the times are caps for a busy machine
@@ -100,13 +101,8 @@ SCALES = {
         tune_budget="00:00:01:00",
     ),
     "paper": Scale(
-        {
-            "table_lift": 2500,
-            "table_lift_wide": 2500,
-            "peg_in_hole": 4700,
-            "peg_in_hole_wide": 4700,
-        },
-        {"table_lift": 127, "table_lift_wide": 127, "peg_in_hole": 281, "peg_in_hole_wide": 281},
+        {"table_lift": 2500, "peg_in_hole": 4700},
+        {"table_lift": 127, "peg_in_hole": 281},
         "scale/paper.yaml",
         "scale/paper_planner.yaml",
         # Every dynamics row the same 10 minutes of the whole machine (the fair protocol); in
@@ -190,9 +186,10 @@ class ReproduceRequest:
             raise HdrilError(f"--gifs must be between 0 and 10000, got {self.gifs}")
         if not 0 <= self.seed <= 2**32 - 1:
             raise HdrilError(f"--seed must be between 0 and {2**32 - 1}, got {self.seed}")
-        scale = SCALES[self.scale]
-        if self.task not in scale.train_demos:
-            raise HdrilError(f"--task must be one of {sorted(scale.train_demos)}, got {self.task}")
+        try:
+            task_class(self.task)
+        except ValueError as exc:
+            raise HdrilError(f"--task: {exc}") from None
         for name, budget in self.budgets.items():
             if not _is_duration(budget):
                 raise HdrilError(f"--budget {name}={budget}: expected a positive DD:HH:MM:SS")
@@ -338,8 +335,8 @@ class Reproduction:
     def generate(self) -> None:
         req = self.request
         for split, path, demos in (
-            ("train", self.train_path, self.scale.train_demos[req.task]),
-            ("test", self.test_path, self.scale.test_demos[req.task]),
+            ("train", self.train_path, self.scale.train_demos[self.conf_task]),
+            ("test", self.test_path, self.scale.test_demos[self.conf_task]),
         ):
             cmd = _hdril(
                 "generate",
