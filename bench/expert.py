@@ -22,6 +22,7 @@ from hdril.eval.results import success_cell
 from hdril.eval.stats import Rate
 from hdril.sim.episode import DemoGenerator
 from hdril.sim.pushes import push_rng
+from hdril.sim.tasks import task_class
 
 
 def reason_kind(reason: str) -> str:
@@ -35,9 +36,13 @@ def run(task: str, starts: int, seed: int, push_seed: int) -> dict:
     try:
         plain: list[bool] = []
         reasons: Counter[str] = Counter()
+        orders: Counter[int] = Counter()
+        ticks = 0
         started = time.perf_counter()
         for index in range(starts):
             episode = generator.run(seed, "test", index, 0)
+            ticks += episode.states.shape[0]  # the order's own length: tasks differ in it
+            orders[episode.sequence] += 1
             plain.append(episode.success)
             if not episode.success:
                 reasons[reason_kind(episode.reason)] += 1
@@ -47,8 +52,8 @@ def run(task: str, starts: int, seed: int, push_seed: int) -> dict:
             for index in range(starts):
                 push = generator.task.draw_push(push_rng(push_seed, index))
                 pushed.append(generator.run(seed, "test", index, 0, push=push).success)
-        ticks = starts * generator.task.num_ticks()
         return {
+            "orders": orders,
             "plain": Rate(sum(plain), starts),
             "pushed": Rate(sum(pushed), starts) if pushed else None,
             "reasons": reasons,
@@ -89,6 +94,11 @@ def main() -> None:
     for task in args.tasks:
         reasons = ", ".join(f"{k}: {v}" for k, v in results[task][0]["reasons"].most_common())
         print(f"- {task} failures: {reasons or 'none'}")
+        orders = results[task][0]["orders"]
+        if len(orders) > 1:
+            names = task_class(task).order_names()
+            counts = ", ".join(f"{names[s]}: {n}" for s, n in sorted(orders.items()))
+            print(f"- {task} orders: {counts}")
 
 
 if __name__ == "__main__":

@@ -72,6 +72,13 @@ def table_lift_test(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def turn_demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """6 table_lift_turn demos (val split, seed 3): both primitive orders occur."""
+    out = tmp_path_factory.mktemp("turn") / "val.h5"
+    return make_dataset(out, "table_lift_turn", "val", 6, seed=3)
+
+
+@pytest.fixture(scope="session")
 def synthetic_peg(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A file shaped like peg-in-hole (4 entities = 28 features, 13 primitives x 10, 3 phases)."""
     return write_synthetic(

@@ -30,6 +30,9 @@ def test_unknown_variants_and_scales_are_named(tmp_path: Path) -> None:
         available_variants(CONF, "table_lift", ("gru_gru",))
     with pytest.raises(HdrilError, match="--scale must be one of"):
         Reproduction(ReproduceRequest("table_lift", "huge", tmp_path, conf_dir=CONF))
+    with pytest.raises(HdrilError, match=r"runs 2 primitive orders.*hdril generate"):
+        Reproduction(ReproduceRequest("table_lift_turn", "small", tmp_path, conf_dir=CONF))
+    assert not list(tmp_path.iterdir()), "refused before anything was written"
 
 
 def test_plan_of_a_paper_scale_run(tmp_path: Path) -> None:

@@ -145,7 +145,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     for path in args.paths:
         ds = DemoDataset(path)
         m = ds.meta
-        arrays = ds.load(("parameters",))
+        arrays = ds.load(("parameters", "sequence"))
         table = Table(title=str(path), show_header=False, title_justify="left")
         table.add_column("field", style="bold")
         table.add_column("value")
@@ -162,6 +162,19 @@ def cmd_info(args: argparse.Namespace) -> int:
             (
                 "primitives",
                 ", ".join(f"{p}:{t}" for p, t in zip(m.primitive_names, m.primitive_ticks)),
+            ),
+            *(
+                [
+                    (
+                        "primitive orders",
+                        "\n".join(
+                            f"{name} ({int((arrays.sequence == s).sum())} demos)"
+                            for s, name in enumerate(m.order_names())
+                        ),
+                    )
+                ]
+                if len(m.primitive_sequences) > 1
+                else []
             ),
             ("phases", ", ".join(m.phase_names)),
             ("grasp mode", str(m.generator_config["rig"]["grasp_mode"])),
@@ -264,7 +277,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
     ds = DemoDataset(args.dataset)
     demo = ds.demo(args.demo)
     title = f"{ds.meta.task} {ds.meta.split} demo {args.demo} (index {int(demo['index'])})"
-    out = plot_demo_trajectories(ds.meta, demo["states"], out, title=title)
+    end = ds.meta.sequence_ticks(int(demo["sequence"]))  # the padding after it holds still
+    out = plot_demo_trajectories(
+        ds.meta, demo["states"][:end], out, primitive=demo["primitive"][:end], title=title
+    )
     print(f"{out}: wrote trajectory plot of demo {args.demo}")
     return 0
 

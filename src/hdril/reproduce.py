@@ -187,9 +187,15 @@ class ReproduceRequest:
         if not 0 <= self.seed <= 2**32 - 1:
             raise HdrilError(f"--seed must be between 0 and {2**32 - 1}, got {self.seed}")
         try:
-            task_class(self.task)
+            orders = task_class(self.task).order_names()
         except ValueError as exc:
             raise HdrilError(f"--task: {exc}") from None
+        if len(orders) > 1:  # refused before minutes of data generation, not after
+            raise HdrilError(
+                f"--task {self.task}: its expert runs {len(orders)} primitive orders, which the "
+                "models, the planner and the evaluation do not handle yet; generate its data "
+                "with hdril generate"
+            )
         for name, budget in self.budgets.items():
             if not _is_duration(budget):
                 raise HdrilError(f"--budget {name}={budget}: expected a positive DD:HH:MM:SS")

@@ -13,7 +13,10 @@ from hdril.sim.tasks.base import HOLD, OPEN, close_at_end, release_at_end
 def test_every_task_declares_one_pair_per_primitive(name: str) -> None:
     task = get_task(name)
     assert len(task.gripper_schedule) == len(task.primitive_names)
-    assert task.tick_gripper_closed().shape == (task.num_ticks(), 2)
+    lengths = [task.sequence_ticks(s) for s in range(len(task.sequences()))]
+    for sequence, ticks in enumerate(lengths):
+        assert task.tick_gripper_closed(sequence).shape == (ticks, 2)
+    assert max(lengths) == task.num_ticks()
 
 
 @pytest.mark.parametrize("fixture", ["table_lift_demos", "peg_demos"])

@@ -63,7 +63,7 @@ def test_wrong_format_version(tmp_path: Path, table_lift_test: Path) -> None:
     path = copy_of(table_lift_test, tmp_path / "future.h5")
     with h5py.File(path, "r+") as f:
         f.attrs["format_version"] = 99
-    with pytest.raises(DatasetError, match="format version 99, this hdril reads version 1"):
+    with pytest.raises(DatasetError, match="format version 99, this hdril reads versions 1, 2"):
         DemoDataset(path)
     assert_one_line_error(run_cli("dataset", "info", str(path)), "format version 99")
     before = path.read_bytes()
@@ -106,7 +106,7 @@ def test_truncated_demo_rows(tmp_path: Path, table_lift_test: Path) -> None:
     [
         (lambda f: f["demos/states"].__setitem__((1, 5, 3), np.nan), "non-finite states"),
         (lambda f: f["demos/states"].__setitem__((0, 5, 3), 3.0), "non-unit quaternions"),
-        (lambda f: f["demos/primitive"].__setitem__((0, 0), 4), "primitive ids off the layout"),
+        (lambda f: f["demos/primitive"].__setitem__((0, 0), 4), "primitive ids off their"),
         (lambda f: f["demos/index"].__setitem__(1, 0), "duplicate demo indices"),
         (lambda f: f["demos/index"].__setitem__(1, 999), "outside this file's share"),
         (lambda f: f["demos/gripper_closed"].__setitem__((0, 0, 0), 7), "gripper_closed"),

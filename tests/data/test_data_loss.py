@@ -16,6 +16,7 @@ import pytest
 from hdril.cli import main
 from hdril.data.generate import GenerateRequest, GeneratorSpec, generate
 from hdril.data.reader import DemoDataset, validate_dataset
+from hdril.data.schema import DEMO_FIELDS
 from hdril.data.writer import DatasetWriter
 from hdril.errors import DatasetError, HdrilError, WriteFailed
 from hdril.sim.seeding import demo_seed_value
@@ -137,7 +138,7 @@ def test_a_failed_flush_is_reported_and_nothing_past_it_is_committed(
 
     def failing_flush(self: h5py.Dataset) -> None:
         calls["n"] += 1
-        if calls["n"] > 3 * 10:  # ten fields per demo: the fourth demo fails
+        if calls["n"] > 3 * len(DEMO_FIELDS):  # a flush per field: the fourth demo fails
             raise RuntimeError(
                 "Unable to flush dataset (file write failed: errno = 28, error message = "
                 f"'{__import__('os').strerror(errno.ENOSPC)}')"

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hdril.data.schema import FORMAT_VERSION, DatasetMeta
+from hdril.data.generate import pad_ticks
+from hdril.data.schema import FORMAT_VERSION, PAD, DatasetMeta
 from hdril.data.writer import DatasetWriter
 
 COMPONENTS = ("x", "y", "z", "qx", "qy", "qz", "qw")
@@ -20,12 +21,16 @@ def write_synthetic(
     phase_names: tuple[str, ...],
     demos: int,
     seed: int = 0,
+    primitive_sequences: tuple[tuple[int, ...], ...] = (),
 ) -> Path:
-    """Smooth random trajectories (unit quaternions) with the given layout."""
+    """Smooth random trajectories (unit quaternions) with the given layout.
+
+    With several ``primitive_sequences`` (primitive ids), demo k runs order k mod their number,
+    padded like generated data.
+    """
     entities = ("right_gripper", "left_gripper", *objects)
     features = tuple(f"{e}.{c}" for e in entities for c in COMPONENTS)
     names = tuple(f"prim{k}" for k in range(len(primitive_ticks)))
-    t = sum(primitive_ticks)
     meta = DatasetMeta(
         format_version=FORMAT_VERSION,
         task="synthetic",
@@ -45,27 +50,34 @@ def write_synthetic(
         num_demos=0,
         attempts=0,
         successes=0,
+        primitive_sequences=primitive_sequences,
     )
     rng = np.random.default_rng(seed)
-    primitive = np.repeat(np.arange(len(primitive_ticks)), primitive_ticks)
+    orders = meta.primitive_sequences
     with DatasetWriter.create(path, meta) as writer:
         for k in range(demos):
+            sequence = k % len(orders)
+            t = meta.sequence_ticks(sequence)
+            primitive = meta.tick_primitives(sequence)[:t]
             states = np.cumsum(rng.normal(0, 0.01, (t, len(entities), 7)), axis=0)
             quat = np.zeros((t, len(entities), 4))
             quat[..., 3] = 1.0
             states[..., 3:] = quat
             writer.append(
                 {
-                    "states": states.reshape(t, -1),
-                    "primitive": primitive,
-                    "phase": np.asarray(primitive_phases)[primitive],
-                    "gripper_closed": np.zeros((t, 2)),
-                    "joint_positions": np.zeros((t, 2, 9)),
-                    "ik_targets": np.zeros((t, 2, 7)),
+                    "states": pad_ticks(states.reshape(t, -1), meta.num_ticks),
+                    "primitive": pad_ticks(primitive, meta.num_ticks, fill=PAD),
+                    "phase": pad_ticks(
+                        np.asarray(primitive_phases)[primitive], meta.num_ticks, fill=PAD
+                    ),
+                    "gripper_closed": np.zeros((meta.num_ticks, 2)),
+                    "joint_positions": np.zeros((meta.num_ticks, 2, 9)),
+                    "ik_targets": np.zeros((meta.num_ticks, 2, 7)),
                     "parameters": np.zeros(1),
                     "index": k,
                     "attempt": 0,
                     "seed": k,
+                    "sequence": sequence,
                 }
             )
     return path

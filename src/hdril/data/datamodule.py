@@ -154,6 +154,8 @@ class DemoDataModule(L.LightningDataModule):
     @cached_property
     def spec(self) -> DataSpec:
         """Layout and statistics for the model; LightningCLI links it to ``model.data``."""
+        layout = DataSpec.from_meta(self.meta, self.observed, self.windows)
+        layout.require_fixed_sequence("the DataModule (the dynamics models and the planner)")
         mean = std = None
         if self.normalize:
             states = self._train_arrays[0][self.split[0]]

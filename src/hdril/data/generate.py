@@ -24,6 +24,7 @@ import numpy as np
 from hdril.data.reader import check_header
 from hdril.data.schema import (
     FORMAT_VERSION,
+    PAD,
     DatasetMeta,
     code_version,
     config_fingerprint,
@@ -188,20 +189,35 @@ def _outcomes(request: GenerateRequest, missing: list[int]) -> Iterator[DemoOutc
 
 
 # -- parent side ------------------------------------------------------------------------------
-def demo_record(outcome: DemoOutcome) -> dict[str, Any]:
+def demo_record(outcome: DemoOutcome, num_ticks: int) -> dict[str, Any]:
+    """The demo as one file row, padded to the file's ``num_ticks`` (schema: ``PAD``)."""
     e = outcome.episode
     return {
-        "states": e.states,
-        "primitive": e.primitive,
-        "phase": e.phase,
-        "gripper_closed": e.gripper_closed,
-        "joint_positions": e.joint_positions,
-        "ik_targets": e.ik_targets,
+        "states": pad_ticks(e.states, num_ticks),
+        "primitive": pad_ticks(e.primitive, num_ticks, fill=PAD),
+        "phase": pad_ticks(e.phase, num_ticks, fill=PAD),
+        "gripper_closed": pad_ticks(e.gripper_closed, num_ticks),
+        "joint_positions": pad_ticks(e.joint_positions, num_ticks),
+        "ik_targets": pad_ticks(e.ik_targets, num_ticks),
         "parameters": e.parameters,
         "index": outcome.index,
         "attempt": outcome.attempt,
         "seed": np.uint64(outcome.seed),
+        "sequence": np.int8(e.sequence),
     }
+
+
+def pad_ticks(values: np.ndarray, num_ticks: int, fill: int | None = None) -> np.ndarray:
+    """``values`` (T, ...) extended to ``num_ticks`` rows: ``fill``, or its last row repeated."""
+    missing = num_ticks - values.shape[0]
+    if missing < 0:
+        raise HdrilError(f"a demo of {values.shape[0]} ticks is longer than the file's {num_ticks}")
+    if missing == 0:
+        return values
+    tail = np.repeat(values[-1:], missing, axis=0)
+    if fill is not None:
+        tail = np.full_like(tail, fill)
+    return np.concatenate([values, tail])
 
 
 def new_meta(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetMeta:
@@ -219,6 +235,7 @@ def new_meta(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetMeta:
         primitive_ticks=task.primitive_ticks,
         phase_names=task.phase_names,
         primitive_phases=task.primitive_phases,
+        primitive_sequences=task.sequences(),
         parameter_names=task.parameter_names,
         generator_config=resolved,
         code_version=code_version(),
@@ -270,6 +287,11 @@ def _open_writer(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetW
                 "generator config",
                 config_fingerprint(resolved),
                 config_fingerprint(meta.generator_config),
+            ),
+            (
+                "primitive sequences",
+                task_class(request.spec.task).sequences(),
+                meta.primitive_sequences,
             ),
         )
         if mine != theirs
@@ -345,7 +367,7 @@ def generate(
                 )
             request = dataclasses.replace(request, workers=len(missing))
         for outcome in _outcomes(request, missing):
-            writer.append(demo_record(outcome), outcome.failures)
+            writer.append(demo_record(outcome, writer.meta.num_ticks), outcome.failures)
             done += 1
             if progress:
                 progress(done, total, writer.meta.attempts, writer.meta.successes)

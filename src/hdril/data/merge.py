@@ -8,11 +8,19 @@ from pathlib import Path
 import numpy as np
 
 from hdril.data.reader import DemoDataset
-from hdril.data.schema import DEMO_FIELDS, DatasetMeta, config_fingerprint
+from hdril.data.schema import DEMO_FIELDS, FORMAT_VERSION, DatasetMeta, config_fingerprint
 from hdril.data.writer import DatasetWriter
 from hdril.errors import DatasetError, HdrilError
 
-MUST_AGREE = ("task", "split", "root_seed", "target_demos", "feature_names", "primitive_names")
+MUST_AGREE = (
+    "task",
+    "split",
+    "root_seed",
+    "target_demos",
+    "feature_names",
+    "primitive_names",
+    "primitive_sequences",
+)
 
 
 def merge_datasets(
@@ -52,7 +60,14 @@ def merge_datasets(
             f"(missing e.g. {missing[:5].tolist()}); finish the shards or pass --allow-incomplete"
         )
     order = np.argsort(index, kind="stable")
-    merged = dataclasses.replace(first, shard=(1, 1), num_demos=0, attempts=0, successes=0)
+    merged = dataclasses.replace(
+        first,
+        format_version=FORMAT_VERSION,
+        shard=(1, 1),
+        num_demos=0,
+        attempts=0,
+        successes=0,
+    )
     failures_by_index: dict[int, list[tuple[int, int, str]]] = {}
     for ds in datasets:
         for row in ds.failures():

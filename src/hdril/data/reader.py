@@ -20,6 +20,8 @@ from hdril.data.schema import (
     FAILURE_FIELDS,
     FORMAT_NAME,
     FORMAT_VERSION,
+    READABLE_VERSIONS,
+    V1_DEFAULTS,
     DatasetMeta,
     meta_from_attrs,
 )
@@ -69,10 +71,11 @@ def _parse_meta(path: Path, handle: h5py.File) -> DatasetMeta:
     if attrs.get("format") != FORMAT_NAME:
         raise DatasetError(f"{path}: an HDF5 file, but not an hdril dataset (no format tag)")
     version = attrs.get("format_version")
-    if version is None or int(version) != FORMAT_VERSION:
+    if version is None or int(version) not in READABLE_VERSIONS:
+        readable = ", ".join(str(v) for v in READABLE_VERSIONS)
         raise DatasetError(
-            f"{path}: dataset format version {version}, this hdril reads version "
-            f"{FORMAT_VERSION}; regenerate it or use a matching hdril"
+            f"{path}: dataset format version {version}, this hdril reads versions "
+            f"{readable} (writes {FORMAT_VERSION}); regenerate it or use a matching hdril"
         )
     try:
         meta = meta_from_attrs(attrs)
@@ -80,10 +83,26 @@ def _parse_meta(path: Path, handle: h5py.File) -> DatasetMeta:
         raise DatasetError(f"{path}: missing file attribute {exc.args[0]!r}") from None
     except (ValueError, TypeError, OSError) as exc:
         raise DatasetError(f"{path}: unreadable file attribute ({exc})") from None
-    problem = _count_problem(meta)
+    problem = _count_problem(meta) or _sequence_problem(meta)
     if problem:
         raise DatasetError(f"{path}: inconsistent header, {problem}")
     return meta
+
+
+def _sequence_problem(meta: DatasetMeta) -> str | None:
+    """What is impossible about the declared primitive orders, or None."""
+    if len(meta.primitive_ticks) != len(meta.primitive_names):
+        return (
+            f"{len(meta.primitive_ticks)} primitive lengths for {len(meta.primitive_names)} "
+            "primitives"
+        )
+    for order in meta.primitive_sequences:
+        if not order or not all(0 <= p < len(meta.primitive_names) for p in order):
+            return (
+                f"primitive sequence {list(order)} is empty or names an id outside "
+                f"0..{len(meta.primitive_names) - 1}"
+            )
+    return None
 
 
 def _count_problem(meta: DatasetMeta) -> str | None:
@@ -127,6 +146,7 @@ class DemoArrays:
     index: np.ndarray  # (N,)
     attempt: np.ndarray  # (N,)
     seed: np.ndarray  # (N,)
+    sequence: np.ndarray  # (N,) the declared primitive order each demo ran
 
     def __len__(self) -> int:
         return int(self.index.shape[0])
@@ -157,6 +177,9 @@ class DemoDataset:
                 if field.name not in wanted:
                     data[field.name] = np.empty((0,))
                     continue
+                if self._v1_lacks(demos, field.name):
+                    data[field.name] = np.full(n, V1_DEFAULTS[field.name], dtype=field.dtype)
+                    continue
                 dataset = _dataset(self.path, demos, field.name)
                 if dataset.shape[0] < n:
                     raise DatasetError(
@@ -170,6 +193,10 @@ class DemoDataset:
                 data[name] = values[order]
         return DemoArrays(**data)
 
+    def _v1_lacks(self, demos: h5py.Group, name: str) -> bool:
+        """A field version 1 did not have, absent from this version-1 file."""
+        return self.meta.format_version == 1 and name in V1_DEFAULTS and name not in demos
+
     def demo(self, k: int) -> dict[str, np.ndarray]:
         """The k-th demo in index order, reading only its own row of each field."""
         n = self.meta.num_demos
@@ -180,7 +207,11 @@ class DemoDataset:
             indices = _read(self.path, _dataset(self.path, demos, "index"), slice(0, n))
             row = int(np.argsort(indices, kind="stable")[k])
             return {
-                f.name: _read(self.path, _dataset(self.path, demos, f.name), row)
+                f.name: (
+                    np.asarray(V1_DEFAULTS[f.name], dtype=f.dtype)
+                    if self._v1_lacks(demos, f.name)
+                    else _read(self.path, _dataset(self.path, demos, f.name), row)
+                )
                 for f in DEMO_FIELDS
             }
 
@@ -267,6 +298,8 @@ def validate_dataset(path: str | Path) -> tuple[DatasetMeta, list[str]]:
                 continue
             for field in fields:
                 ds = group.get(field.name)
+                if group_name == "demos" and dataset._v1_lacks(group, field.name):
+                    continue
                 if not isinstance(ds, h5py.Dataset):
                     problems.append(f"missing dataset '/{group_name}/{field.name}'")
                     continue
@@ -293,9 +326,7 @@ def validate_dataset(path: str | Path) -> tuple[DatasetMeta, list[str]]:
             f"counts disagree: {meta.num_demos} demos, {meta.successes} successes, "
             f"{meta.attempts} attempts"
         )
-    if meta.num_ticks != sum(meta.primitive_ticks) or len(meta.primitive_phases) != len(
-        meta.primitive_names
-    ):
+    if len(meta.primitive_phases) != len(meta.primitive_names):
         problems.append("primitive layout attributes disagree with each other")
     try:
         arrays = dataset.load()
@@ -352,14 +383,32 @@ def _check_arrays(meta: DatasetMeta, arrays: DemoArrays) -> list[str]:
             f"seed, index or attempt damaged (the seed does not follow from them) in demos "
             f"{index[wrong][:5].tolist()}"
         )
-    expected_primitive = np.repeat(np.arange(len(meta.primitive_ticks)), meta.primitive_ticks)
-    wrong = (arrays.primitive != expected_primitive).any(axis=1)
+    sequence = arrays.sequence.astype(np.int64)
+    unknown = (sequence < 0) | (sequence >= len(meta.primitive_sequences))
+    if unknown.any():
+        problems.append(
+            f"sequence ids outside the {len(meta.primitive_sequences)} declared primitive "
+            f"orders in demos {index[unknown][:5].tolist()}"
+        )
+        return problems
+    layouts = np.stack([meta.tick_primitives(s) for s in range(len(meta.primitive_sequences))])
+    phases = np.stack([meta.tick_phases(s) for s in range(len(meta.primitive_sequences))])
+    wrong = (arrays.primitive != layouts[sequence]).any(axis=1)
     if wrong.any():
-        problems.append(f"primitive ids off the layout in demos {index[wrong][:5].tolist()}")
-    expected_phase = np.asarray(meta.primitive_phases)[expected_primitive]
-    wrong = (arrays.phase != expected_phase).any(axis=1)
+        problems.append(
+            f"primitive ids off their declared order in demos {index[wrong][:5].tolist()}"
+        )
+    wrong = (arrays.phase != phases[sequence]).any(axis=1)
     if wrong.any():
-        problems.append(f"phase ids off the layout in demos {index[wrong][:5].tolist()}")
+        problems.append(f"phase ids off their declared order in demos {index[wrong][:5].tolist()}")
+    ends = np.array([meta.sequence_ticks(int(s)) for s in sequence])
+    held = [
+        bool((arrays.states[k, end:] == arrays.states[k, end - 1]).all())
+        for k, end in enumerate(ends)
+    ]
+    if not all(held):
+        bad = index[~np.asarray(held)][:5].tolist()
+        problems.append(f"states past the end of a shorter order do not hold still in {bad}")
     if not np.isin(arrays.gripper_closed, (0, 1)).all():
         problems.append("gripper_closed holds values other than 0 and 1")
     return problems

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hdril.data.generate import GeneratorSpec
+from hdril.data.generate import GeneratorSpec, pad_ticks
 from hdril.data.reader import DemoDataset
 from hdril.sim.playback import playback_frames
 from hdril.sim.render import Camera
@@ -25,7 +25,12 @@ def render_demo(
     spec = GeneratorSpec.from_resolved(dataset.meta.generator_config)
     generator = spec.make_generator(visual=True)
     try:
-        frames = list(playback_frames(generator, demo["states"], demo["joint_positions"], camera))
+        ticks = dataset.meta.sequence_ticks(int(demo["sequence"]))  # not the file's padding
+        frames = list(
+            playback_frames(
+                generator, demo["states"][:ticks], demo["joint_positions"][:ticks], camera
+            )
+        )
     finally:
         generator.close()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -58,5 +63,7 @@ def resimulate(path: Path, k: int) -> ReplayResult:
         episode = generator.run(meta.root_seed, meta.split, index, attempt)
     finally:
         generator.close()
-    difference = float(np.max(np.abs(episode.states - demo["states"])))
+    # padded as the file pads it: a run of another primitive order differs in the padding too
+    states = pad_ticks(episode.states, meta.num_ticks)
+    difference = float(np.max(np.abs(states - demo["states"])))
     return ReplayResult(index, attempt, difference)

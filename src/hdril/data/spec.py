@@ -37,8 +37,14 @@ class DataSpec:
     norm_mean: tuple[float, ...] | None = None
     norm_std: tuple[float, ...] | None = None
     gripper_entities: tuple[str, ...] = field(default=())
+    # the primitive orders the data holds, as primitive ids; () = all primitives in order
+    primitive_sequences: tuple[tuple[int, ...], ...] = ()
 
     def __post_init__(self) -> None:
+        sequences = tuple(tuple(int(p) for p in s) for s in self.primitive_sequences)
+        object.__setattr__(
+            self, "primitive_sequences", sequences or (tuple(range(len(self.primitive_names))),)
+        )
         if not self.gripper_entities:
             grippers = tuple(e for e in self.entity_names if e.endswith("gripper"))
             object.__setattr__(self, "gripper_entities", grippers)
@@ -76,11 +82,13 @@ class DataSpec:
             windows=windows,
             norm_mean=None if norm_mean is None else tuple(float(v) for v in norm_mean),
             norm_std=None if norm_std is None else tuple(float(v) for v in norm_std),
+            primitive_sequences=meta.primitive_sequences,
         )
 
     def to_dict(self) -> dict[str, Any]:
         """Plain lists and numbers: safe for hparams.yaml and for ``weights_only`` loading."""
         out = asdict(self)
+        out["primitive_sequences"] = [list(s) for s in self.primitive_sequences]
         return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}
 
     @classmethod
@@ -103,6 +111,8 @@ class DataSpec:
         if unknown:
             raise HdrilError(f"unknown data spec field(s): {', '.join(unknown)}")
         kwargs = {k: (tuple(v) if k in tuples and v is not None else v) for k, v in values.items()}
+        if kwargs.get("primitive_sequences") is not None:
+            kwargs["primitive_sequences"] = tuple(tuple(s) for s in kwargs["primitive_sequences"])
         return cls(**kwargs)
 
     # -- derived layout --------------------------------------------------------------------
@@ -112,14 +122,31 @@ class DataSpec:
 
     @property
     def num_ticks(self) -> int:
-        return sum(self.primitive_ticks)
+        """Ticks of the longest primitive order (every demo's padded length)."""
+        return max(sum(self.primitive_ticks[p] for p in s) for s in self.primitive_sequences)
+
+    @property
+    def fixed_sequence(self) -> bool:
+        """Every demo runs every primitive once, in order: what the models assume so far."""
+        return self.primitive_sequences == (tuple(range(self.num_primitives)),)
 
     @property
     def num_primitives(self) -> int:
         return len(self.primitive_names)
 
+    def require_fixed_sequence(self, what: str) -> None:
+        """Refuse data whose demos run different primitive orders where ``what`` assumes one."""
+        if not self.fixed_sequence:
+            orders = [[self.primitive_names[p] for p in s] for s in self.primitive_sequences]
+            raise HdrilError(
+                f"task {self.task!r} runs {len(orders)} primitive orders {orders}; {what} "
+                "assumes every demo runs every primitive once, in order, and does not handle "
+                "several orders yet"
+            )
+
     def primitive_bounds(self) -> list[tuple[int, int]]:
         """[start, end) tick range of each primitive."""
+        self.require_fixed_sequence("per-primitive tick ranges")
         ends = np.cumsum(self.primitive_ticks).tolist()
         starts = [0, *ends[:-1]]
         return list(zip(starts, ends))
@@ -134,6 +161,7 @@ class DataSpec:
         return [(0 if s == 0 else s - self.observed, e) for s, e in self.primitive_bounds()]
 
     def tick_primitive(self) -> np.ndarray:
+        self.require_fixed_sequence("a per-tick primitive layout")
         return np.repeat(np.arange(self.num_primitives), self.primitive_ticks)
 
     def tick_phase(self) -> np.ndarray:
@@ -161,7 +189,13 @@ class DataSpec:
 
     def compatible_with(self, meta: DatasetMeta) -> str | None:
         """Why ``meta`` cannot be used with this spec, or None."""
-        for name in ("feature_names", "primitive_names", "primitive_ticks", "primitive_phases"):
+        for name in (
+            "feature_names",
+            "primitive_names",
+            "primitive_ticks",
+            "primitive_phases",
+            "primitive_sequences",
+        ):
             ours, theirs = tuple(getattr(self, name)), tuple(getattr(meta, name))
             if ours != theirs:
                 return f"{name} differ ({list(theirs)[:6]} vs {list(ours)[:6]})"

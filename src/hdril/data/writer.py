@@ -26,6 +26,8 @@ from hdril.data.reader import check_header
 from hdril.data.schema import (
     DEMO_FIELDS,
     FAILURE_FIELDS,
+    FORMAT_VERSION,
+    V1_DEFAULTS,
     DatasetMeta,
     Field,
     meta_from_attrs,
@@ -88,18 +90,9 @@ class DatasetWriter:
     @staticmethod
     def _lay_out(handle: h5py.File, meta: DatasetMeta) -> None:
         handle.attrs.update(meta_to_attrs(meta))
-        dims = meta.dims()
         demos = handle.create_group("demos")
         for field in DEMO_FIELDS:
-            shape = _shape(field, dims)
-            demos.create_dataset(
-                field.name,
-                shape=(0, *shape),
-                maxshape=(None, *shape),
-                dtype=_dtype(field),
-                chunks=(16, *shape),
-                fletcher32=True,  # a checksum per chunk: damaged bytes fail loudly on reading
-            )
+            _create_demo_field(demos, field, meta)
         failures = handle.create_group("failures")
         for field in FAILURE_FIELDS:
             failures.create_dataset(
@@ -114,6 +107,8 @@ class DatasetWriter:
         check_header(path)
         handle = h5py.File(path, "r+")
         meta = meta_from_attrs(handle.attrs)
+        if meta.format_version == 1:
+            meta = _upgrade_v1(handle, meta)
         committed = {"demos": meta.num_demos, "failures": meta.attempts - meta.successes}
         for group, rows in committed.items():
             for dataset in handle[group].values():
@@ -255,6 +250,34 @@ class DatasetWriter:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def _create_demo_field(demos: h5py.Group, field: Field, meta: DatasetMeta, rows: int = 0) -> None:
+    shape = _shape(field, meta.dims())
+    demos.create_dataset(
+        field.name,
+        shape=(rows, *shape),
+        maxshape=(None, *shape),
+        dtype=_dtype(field),
+        chunks=(16, *shape),
+        fletcher32=True,  # a checksum per chunk: damaged bytes fail loudly on reading
+    )
+
+
+def _upgrade_v1(handle: h5py.File, meta: DatasetMeta) -> DatasetMeta:
+    """Make a version-1 file appendable as version 2: add the fields it lacks, holding the
+    value every version-1 demo has, and the attributes. Nothing already written changes."""
+    demos = handle["demos"]
+    rows = demos["index"].shape[0]
+    for field in DEMO_FIELDS:
+        if field.name in V1_DEFAULTS and field.name not in demos:
+            _create_demo_field(demos, field, meta, rows)
+            if rows:
+                demos[field.name][:] = V1_DEFAULTS[field.name]
+    meta = dataclasses.replace(meta, format_version=FORMAT_VERSION)
+    handle.attrs.update(meta_to_attrs(meta))
+    handle.flush()
+    return meta
 
 
 def write_error_reason(exc: BaseException) -> str:

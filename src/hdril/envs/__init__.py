@@ -29,6 +29,7 @@ ENV_IDS = {
     "peg_in_hole": "hdril/PegInHole-v0",
     "table_lift_wide": "hdril/TableLiftWide-v0",
     "peg_in_hole_wide": "hdril/PegInHoleWide-v0",
+    "table_lift_turn": "hdril/TableLiftTurn-v0",
 }
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from hdril.data.reader import DemoArrays
-from hdril.data.schema import DatasetMeta
+from hdril.data.schema import DatasetMeta, primitive_runs
 from hdril.errors import HdrilError
 
 COMPONENTS = ("x", "y", "z", "qx", "qy", "qz", "qw")
@@ -49,6 +49,11 @@ def describe(meta: DatasetMeta) -> list[tuple[str, str]]:
             "primitives",
             ", ".join(f"{p} ({t})" for p, t in zip(meta.primitive_names, meta.primitive_ticks)),
         ),
+        *(
+            [("primitive orders", "; ".join(meta.order_names()))]
+            if len(meta.primitive_sequences) > 1
+            else []
+        ),
         ("phases", ", ".join(meta.phase_names)),
         ("parameters", ", ".join(meta.parameter_names)),
     ]
@@ -66,22 +71,32 @@ def primitive_statistics(meta: DatasetMeta, arrays: DemoArrays) -> list[Primitiv
     states = arrays.states
     if states.ndim != 3 or not len(states):
         raise HdrilError("primitive statistics need the states of at least one demo")
-    bounds = np.cumsum([0, *meta.primitive_ticks])
+    runs = [primitive_runs(row) for row in arrays.primitive]
     out = []
     for p, name in enumerate(meta.primitive_names):
-        start, end = int(bounds[p]), int(bounds[p + 1])
+        # demos by the tick range of this primitive's first run: one group for a fixed order
+        groups: dict[tuple[int, int], list[int]] = {}
+        for k, demo_runs in enumerate(runs):
+            span = next(((a, b) for q, a, b in demo_runs if q == p), None)
+            if span is not None:
+                groups.setdefault(span, []).append(k)
+        if not groups:
+            continue
         disp_mean, disp_std, path_mean = {}, {}, {}
         for entity in meta.entity_names:
             cols = _position_columns(meta, entity)
-            seg = states[:, start:end][:, :, cols]
-            first = states[:, max(start - 1, 0)][:, cols]  # from the tick before it began
-            disp = 100 * np.linalg.norm(seg[:, -1] - first, axis=-1)
-            steps = np.diff(np.concatenate([first[:, None], seg], axis=1), axis=1)
-            path = 100 * np.linalg.norm(steps, axis=-1).sum(axis=1)
+            disp_parts, path_parts = [], []
+            for (start, end), demos in groups.items():
+                seg = states[demos, start:end][:, :, cols]
+                first = states[demos, max(start - 1, 0)][:, cols]  # the tick before it began
+                disp_parts.append(100 * np.linalg.norm(seg[:, -1] - first, axis=-1))
+                steps = np.diff(np.concatenate([first[:, None], seg], axis=1), axis=1)
+                path_parts.append(100 * np.linalg.norm(steps, axis=-1).sum(axis=1))
+            disp, path = np.concatenate(disp_parts), np.concatenate(path_parts)
             disp_mean[entity] = float(disp.mean())
             disp_std[entity] = float(disp.std())
             path_mean[entity] = float(path.mean())
-        out.append(PrimitiveStats(name, end - start, disp_mean, disp_std, path_mean))
+        out.append(PrimitiveStats(name, meta.primitive_ticks[p], disp_mean, disp_std, path_mean))
     return out
 
 
@@ -109,7 +124,10 @@ def overlay_figure(meta: DatasetMeta, arrays: DemoArrays, features: Sequence[str
     fig = Figure(figsize=(11.0, 2.3 * len(features)))
     axes = fig.subplots(len(features), 1, squeeze=False, sharex=True)[:, 0]
     t = np.arange(meta.num_ticks)
-    bounds = np.cumsum(meta.primitive_ticks)[:-1]
+    # the boundaries of the order most demos ran (the only one, for most tasks)
+    common = int(np.bincount(arrays.sequence.astype(int)).argmax()) if len(arrays) else 0
+    runs = primitive_runs(meta.tick_primitives(common))
+    bounds = np.array([start for _, start, _ in runs[1:]])
     for ax, feature in zip(axes, features):
         column = arrays.states[:, :, names.index(feature)]
         for row in column:
@@ -119,7 +137,7 @@ def overlay_figure(meta: DatasetMeta, arrays: DemoArrays, features: Sequence[str
         ax.set_ylabel(feature, fontsize=8)
         ax.grid(alpha=0.3)
     starts = np.concatenate([[0], bounds])
-    for s, name in zip(starts, meta.primitive_names):
+    for s, name in zip(starts, [meta.primitive_names[p] for p, _, _ in runs]):
         axes[0].text(s + 0.5, 1.02, name, transform=axes[0].get_xaxis_transform(), fontsize=7)
     axes[-1].set_xlabel("tick")
     fig.suptitle(f"{meta.task} {meta.split}: {len(arrays)} demos", x=0.01, ha="left")

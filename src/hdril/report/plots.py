@@ -7,13 +7,23 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from hdril.data.schema import DatasetMeta
+from hdril.data.schema import DatasetMeta, primitive_runs
 
 COMPONENTS = ("x", "y", "z", "qx", "qy", "qz", "qw")
 
 
-def demo_figure(meta: DatasetMeta, states: np.ndarray, *, title: str | None = None) -> Figure:
-    """Every state feature against time, one row per entity, primitive boundaries marked."""
+def demo_figure(
+    meta: DatasetMeta,
+    states: np.ndarray,
+    *,
+    primitive: np.ndarray | None = None,
+    title: str | None = None,
+) -> Figure:
+    """Every state feature against time, one row per entity, primitive boundaries marked.
+
+    ``primitive`` is the demo's per-tick ids (its ``primitive`` row), which place the boundaries
+    of whichever order it ran; without it, the file's first order is assumed.
+    """
     entities = meta.entity_names
     seconds = float(meta.generator_config["physics"]["time_step"]) * int(
         meta.generator_config["physics"]["substeps"]
@@ -21,8 +31,10 @@ def demo_figure(meta: DatasetMeta, states: np.ndarray, *, title: str | None = No
     t = np.arange(states.shape[0]) * seconds
     fig = Figure(figsize=(12, 2.4 * len(entities)))
     axes = fig.subplots(len(entities), 2, sharex=True, squeeze=False)
-    boundaries = np.cumsum(meta.primitive_ticks)[:-1] * seconds
-    starts = np.concatenate([[0.0], boundaries])
+    runs = primitive_runs(meta.tick_primitives(0) if primitive is None else primitive)
+    starts = np.array([start for _, start, _ in runs], dtype=float) * seconds
+    boundaries = starts[1:]
+    names = [meta.primitive_names[p] for p, _, _ in runs]
     for row, entity in enumerate(entities):
         block = states[:, 7 * row : 7 * row + 7]
         pos_ax, quat_ax = axes[row]
@@ -39,7 +51,7 @@ def demo_figure(meta: DatasetMeta, states: np.ndarray, *, title: str | None = No
             ax.grid(alpha=0.3)
     for ax in axes[0]:
         ymax = ax.get_ylim()[1]
-        for s, name in zip(starts, meta.primitive_names):
+        for s, name in zip(starts, names):
             ax.text(s + 0.02, ymax, name, fontsize=7, va="bottom")
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
@@ -49,10 +61,15 @@ def demo_figure(meta: DatasetMeta, states: np.ndarray, *, title: str | None = No
 
 
 def plot_demo_trajectories(
-    meta: DatasetMeta, states: np.ndarray, out: Path, *, title: str | None = None
+    meta: DatasetMeta,
+    states: np.ndarray,
+    out: Path,
+    *,
+    primitive: np.ndarray | None = None,
+    title: str | None = None,
 ) -> Path:
     """:func:`demo_figure` written to ``out`` (PNG)."""
-    fig = demo_figure(meta, states, title=title)
+    fig = demo_figure(meta, states, primitive=primitive, title=title)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110, bbox_inches="tight")
     return out

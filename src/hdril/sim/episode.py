@@ -22,10 +22,10 @@ from hdril.sim.tasks.base import Task
 
 @dataclass
 class Episode:
-    """One demonstration as arrays; T ticks, F = 7 x (2 grippers + objects) features."""
+    """One demonstration as arrays; T ticks (its own order's), F = 7 x (2 grippers + objects)."""
 
     states: np.ndarray  # (T, F) float64
-    primitive: np.ndarray  # (T,) int8
+    primitive: np.ndarray  # (T,) int8, primitive id per tick
     phase: np.ndarray  # (T,) int8
     gripper_closed: np.ndarray  # (T, 2) int8, right then left; 1 = close commanded
     joint_positions: np.ndarray  # (T, 2, 9) float64, 7 arm + 2 finger joints
@@ -33,6 +33,7 @@ class Episode:
     parameters: np.ndarray  # (P,) float64 in the task's parameter_names order
     success: bool
     reason: str
+    sequence: int = 0  # which of the task's declared primitive orders the expert ran
 
 
 def read_state(scene: BimanualScene, task: Task, references: np.ndarray) -> np.ndarray:
@@ -63,15 +64,22 @@ def run_episode(
     task.setup(scene, parameters)
     home = home_targets(scene)
     ctx = EpisodeContext(scene=scene, commanded=list(home), home=home)
-    primitives = task.primitives(scene, parameters)
-    names = tuple(p.name for p in primitives)
-    ticks = tuple(p.ticks for p in primitives)
-    if names != task.primitive_names or ticks != task.primitive_ticks:
+    sequence = task.sequence_for(parameters)
+    if not 0 <= sequence < len(task.sequences()):
         raise RuntimeError(
-            f"task {task.name!r} built primitives {list(zip(names, ticks))}, but declares "
-            f"{list(zip(task.primitive_names, task.primitive_ticks))}"
+            f"task {task.name!r} chose primitive order {sequence}, but declares "
+            f"{len(task.sequences())}"
         )
-    total = task.num_ticks()
+    order = task.sequences()[sequence]
+    primitives = task.primitives(scene, parameters)
+    built = [(p.name, p.ticks) for p in primitives]
+    declared = [(task.primitive_names[i], task.primitive_ticks[i]) for i in order]
+    if built != declared:
+        raise RuntimeError(
+            f"task {task.name!r} built primitives {built}, but its order {sequence} declares "
+            f"{declared}"
+        )
+    total = task.sequence_ticks(sequence)
     references = task.reference_orientations
     states = np.empty((total, 7 * len(task.entity_names())), dtype=np.float64)
     closed = np.zeros((total, 2), dtype=np.int8)
@@ -79,11 +87,17 @@ def run_episode(
     targets = np.empty((total, 2, 7), dtype=np.float64)
     noise = task.action_noise
     t = 0
-    for index, primitive in enumerate(primitives):
+    pushed = False
+    for primitive_id, primitive in zip(order, primitives):
         primitive.begin(ctx)
         for tick in range(primitive.ticks):
-            if push is not None and (push.primitive, push.tick) == (index, tick):
+            if (
+                push is not None
+                and not pushed
+                and (push.primitive, push.tick) == (primitive_id, tick)
+            ):
                 apply_push(scene, task.object_body(push.entity), push)
+                pushed = True
             commands = primitive.target(ctx, tick)
             ctx.commanded = commands
             for arm, command in enumerate(commands):
@@ -107,14 +121,15 @@ def run_episode(
         outcome = type(outcome)(False, "non-finite state recorded")
     return Episode(
         states=states,
-        primitive=task.tick_primitives(),
-        phase=task.tick_phases(),
+        primitive=task.tick_primitives(sequence),
+        phase=task.tick_phases(sequence),
         gripper_closed=closed,
         joint_positions=joints,
         ik_targets=targets,
         parameters=parameters,
         success=outcome.ok,
         reason=outcome.reason,
+        sequence=sequence,
     )
 
 

@@ -230,3 +230,22 @@ def test_refuses_no_demos(exported: tuple[ExportInfo, list[ExportDemo]], tmp_pat
     with pytest.raises(HdrilError, match="no demos"):
         write_robomimic(info, iter([]), tmp_path / "export.hdf5")
     assert _leftovers(tmp_path) == []
+
+
+def test_each_demo_keeps_its_own_order_s_length(turn_demos: Path, tmp_path: Path) -> None:
+    """Demos of a shorter primitive order are exported without the file's padding."""
+    from hdril.data.reader import DemoDataset
+
+    meta = DemoDataset(turn_demos).meta
+    sequences = DemoDataset(turn_demos).load(("sequence",)).sequence
+    info, demos = read_export(turn_demos)
+    out = write_robomimic(info, list(demos), tmp_path / "turn.hdf5")
+    with h5py.File(out, "r") as f:
+        for k, sequence in enumerate(sequences):
+            group = f[f"data/demo_{k}"]
+            ticks = meta.sequence_ticks(int(sequence))
+            assert group.attrs["num_samples"] == ticks
+            assert group["actions"].shape[0] == ticks
+            assert (group["primitive"][()] >= 0).all()
+            assert group["dones"][()].tolist() == [0] * (ticks - 1) + [1]
+    assert {meta.sequence_ticks(int(s)) for s in sequences} == {70, 82}

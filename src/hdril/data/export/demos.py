@@ -35,7 +35,7 @@ class ExportInfo:
     fps: int
     observation_names: dict[str, tuple[str, ...]]
     action_names: tuple[str, ...]
-    num_ticks: int
+    num_ticks: int  # of the longest primitive order; a demo of a shorter one has fewer
     num_demos: int
     source: str
     source_split: str  # the dataset file's own split ("train" or "test")
@@ -122,21 +122,23 @@ def read_export(
         try:
             for k in range(len(arrays)):
                 start, _ = env.reset(options={"parameters": arrays.parameters[k]})
-                yield _demo(arrays, k, splits[k], start)
+                yield _demo(arrays, k, splits[k], start, meta.sequence_ticks(arrays.sequence[k]))
         finally:
             env.close()
 
     return info, demos()
 
 
-def _demo(arrays: DemoArrays, k: int, split: str, start: dict[str, np.ndarray]) -> ExportDemo:
+def _demo(
+    arrays: DemoArrays, k: int, split: str, start: dict[str, np.ndarray], ticks: int
+) -> ExportDemo:
+    """Demo ``k`` as an episode of its own ``ticks`` (the file's padding left out)."""
     from hdril.envs import actions_from_demo
 
-    states = arrays.states[k]
-    joints = arrays.joint_positions[k].reshape(states.shape[0], -1)
+    states = arrays.states[k, :ticks]
+    joints = arrays.joint_positions[k, :ticks].reshape(ticks, -1)
     after = {"state": states, "joint_positions": joints}
     before = {key: np.concatenate([start[key][None], after[key][:-1]]) for key in after}
-    ticks = states.shape[0]
     rewards = np.zeros(ticks)
     rewards[-1] = 1.0
     dones = np.zeros(ticks, dtype=np.int64)
@@ -148,9 +150,9 @@ def _demo(arrays: DemoArrays, k: int, split: str, start: dict[str, np.ndarray]) 
         parameters=arrays.parameters[k].copy(),
         observations=before,
         next_observations=after,
-        actions=actions_from_demo(arrays.ik_targets[k], arrays.gripper_closed[k]),
+        actions=actions_from_demo(arrays.ik_targets[k, :ticks], arrays.gripper_closed[k, :ticks]),
         rewards=rewards,
         dones=dones,
-        primitive=arrays.primitive[k].astype(np.int64),
-        phase=arrays.phase[k].astype(np.int64),
+        primitive=arrays.primitive[k, :ticks].astype(np.int64),
+        phase=arrays.phase[k, :ticks].astype(np.int64),
     )

@@ -75,6 +75,7 @@ TASK_STRINGS = {
     "peg_in_hole": "insert the peg into the dock and lift the tables",
     "table_lift_wide": "lift the table onto the platform, wherever each stands",
     "peg_in_hole_wide": "join the tables at the marked spot with the peg in the dock and lift them",
+    "table_lift_turn": "turn the table straight if it stands askew, then lift it onto the platform",
 }
 """The natural-language task of each hdril task (LeRobot's language-conditioned policies read
 it as ``item["task"]``)."""

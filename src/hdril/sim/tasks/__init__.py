@@ -10,6 +10,7 @@ from hdril.sim.tasks.base import Success, Task
 from hdril.sim.tasks.peg_in_hole import PegInHoleConfig, PegInHoleTask
 from hdril.sim.tasks.peg_in_hole_wide import PegInHoleWideConfig, PegInHoleWideTask
 from hdril.sim.tasks.table_lift import TableLiftConfig, TableLiftTask
+from hdril.sim.tasks.table_lift_turn import TableLiftTurnConfig, TableLiftTurnTask
 from hdril.sim.tasks.table_lift_wide import TableLiftWideConfig, TableLiftWideTask
 
 TASKS: dict[str, tuple[type[Task], type]] = {
@@ -17,6 +18,7 @@ TASKS: dict[str, tuple[type[Task], type]] = {
     PegInHoleTask.name: (PegInHoleTask, PegInHoleConfig),
     TableLiftWideTask.name: (TableLiftWideTask, TableLiftWideConfig),
     PegInHoleWideTask.name: (PegInHoleWideTask, PegInHoleWideConfig),
+    TableLiftTurnTask.name: (TableLiftTurnTask, TableLiftTurnConfig),
 }
 
 

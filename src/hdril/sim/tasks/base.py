@@ -15,6 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from hdril.orders import order_ids, order_name, order_tick_ids
 from hdril.sim.config import build_config
 from hdril.sim.primitives import TOP_DOWN, Primitive
 from hdril.sim.pushes import Push, PushRule, draw_push
@@ -124,7 +125,13 @@ def redraw_until(
 
 
 class Task(ABC):
-    """A bimanual task with a fixed sequence of named primitives of fixed lengths."""
+    """A bimanual task: named primitives of fixed lengths, run in one of its declared orders.
+
+    Most tasks run every primitive once, in ``primitive_names`` order. A task whose expert
+    decides the order from the start (a primitive inserted past a threshold) declares the orders
+    it may use in ``primitive_sequences`` and picks one per episode in ``sequence_for``; the
+    dataset records which, so models and the planner learn it from the data.
+    """
 
     name: ClassVar[str]
     object_names: ClassVar[tuple[str, ...]]
@@ -146,6 +153,9 @@ class Task(ABC):
     gripper_schedule: ClassVar[tuple[tuple[GripperAction, GripperAction], ...]] = ()
     # What an evaluation may push, when and how far (``hdril.sim.pushes``); None: nothing.
     push_rule: ClassVar[PushRule | None] = None
+    # The primitive orders the expert may run, by primitive name; empty: the one order of all
+    # primitives in ``primitive_names`` order. ``sequence_for`` picks one per episode.
+    primitive_sequences: ClassVar[tuple[tuple[str, ...], ...]] = ()
 
     def __init__(self, config: Any, rig: RigConfig | None = None) -> None:
         self.config = config
@@ -167,16 +177,38 @@ class Task(ABC):
         return cls.config_family or cls.name
 
     @classmethod
+    def sequences(cls) -> tuple[tuple[int, ...], ...]:
+        """The declared primitive orders as primitive ids (indices into ``primitive_names``)."""
+        return order_ids(cls.primitive_names, cls.primitive_sequences)
+
+    @classmethod
+    def order_names(cls) -> list[str]:
+        """Each declared order, written out: "grasp > move > ..."."""
+        return [order_name(s, cls.primitive_names) for s in cls.sequences()]
+
+    @classmethod
     def num_ticks(cls) -> int:
-        return sum(cls.primitive_ticks)
+        """Ticks of the longest declared order: the length every recorded demo is padded to."""
+        return max(cls.sequence_ticks(s) for s in range(len(cls.sequences())))
 
     @classmethod
-    def tick_primitives(cls) -> np.ndarray:
-        return np.repeat(np.arange(len(cls.primitive_ticks)), cls.primitive_ticks).astype(np.int8)
+    def sequence_ticks(cls, sequence: int = 0) -> int:
+        """Ticks of declared order ``sequence``."""
+        return sum(cls.primitive_ticks[p] for p in cls.sequences()[sequence])
 
     @classmethod
-    def tick_phases(cls) -> np.ndarray:
-        return np.asarray(cls.primitive_phases, dtype=np.int8)[cls.tick_primitives()]
+    def tick_primitives(cls, sequence: int = 0) -> np.ndarray:
+        """Primitive id of each tick of declared order ``sequence`` (its own length, unpadded)."""
+        return order_tick_ids(cls.sequences()[sequence], cls.primitive_ticks).astype(np.int8)
+
+    @classmethod
+    def tick_phases(cls, sequence: int = 0) -> np.ndarray:
+        return np.asarray(cls.primitive_phases, dtype=np.int8)[cls.tick_primitives(sequence)]
+
+    def sequence_for(self, parameters: np.ndarray) -> int:
+        """Which declared order the expert runs from the start ``parameters`` (default: the
+        only one). A task with several orders decides here, from the start alone."""
+        return 0
 
     @classmethod
     def physics(cls, overrides: dict[str, Any] | None = None) -> PhysicsConfig:
@@ -202,12 +234,12 @@ class Task(ABC):
         )
         return right, left
 
-    def tick_gripper_closed(self) -> np.ndarray:
-        """(T, 2) int8: the schedule laid out over the expert's primitive sequence."""
+    def tick_gripper_closed(self, sequence: int = 0) -> np.ndarray:
+        """(T, 2) int8: the schedule laid out over declared order ``sequence``."""
         rows = [
             self.gripper_closed(p, tick)
-            for p, length in enumerate(self.primitive_ticks)
-            for tick in range(length)
+            for p in self.sequences()[sequence]
+            for tick in range(self.primitive_ticks[p])
         ]
         return np.asarray(rows, dtype=np.int8).reshape(-1, 2)
 
@@ -228,6 +260,19 @@ class Task(ABC):
                 f"task {self.name!r} pushes {self.push_rule.entity!r}, which is not one of its "
                 f"objects {list(self.object_names)}"
             )
+        # a push names a primitive, not a position in the order: it must happen in every order
+        for ids in self.sequences():
+            absent = [
+                p
+                for p in self.push_rule.primitives
+                if p in self.primitive_names and self.primitive_names.index(p) not in ids
+            ]
+            if absent:
+                order = [self.primitive_names[i] for i in ids]
+                raise ValueError(
+                    f"task {self.name!r} pushes during {absent}, which its primitive order "
+                    f"{order} does not run; a pushed primitive must be in every order"
+                )
         return draw_push(self.push_rule, self.primitive_names, self.primitive_ticks, rng)
 
     def describe(self) -> dict[str, Any]:

@@ -192,18 +192,18 @@ class TableLiftTask(Task):
         def down(ctx: EpisodeContext, start: Pose2) -> Pose2:
             return Pose2(np.array([*start.position[:2], platform_z]), start.yaw)
 
-        t = self.primitive_ticks
+        t = dict(zip(self.primitive_names, self.primitive_ticks))
         points = (
             GraspPoint(self.table, right, float(grasp_dz_right)),
             GraspPoint(self.table, left, float(grasp_dz_left)),
         )
         return [
-            ReachAndGrasp("grasp", t[0], points, pregrasp_height=pregrasp_height),
-            CarryObject("move", t[1], self.table, to_canonical),
-            CarryObject("lift", t[2], self.table, up),
-            CarryObject("extend", t[3], self.table, extend_goal),
-            CarryObject("place", t[4], self.table, down, release_ticks=cfg.release_ticks),
-            Retract("retract", t[5], rise=retract_rise),
+            ReachAndGrasp("grasp", t["grasp"], points, pregrasp_height=pregrasp_height),
+            CarryObject("move", t["move"], self.table, to_canonical),
+            CarryObject("lift", t["lift"], self.table, up),
+            CarryObject("extend", t["extend"], self.table, extend_goal),
+            CarryObject("place", t["place"], self.table, down, release_ticks=cfg.release_ticks),
+            Retract("retract", t["retract"], rise=retract_rise),
         ]
 
     def check_success(self, scene: BimanualScene) -> Success:

@@ -1,0 +1,57 @@
+"""Primitive orders as plain values: what a task declares and what a dataset records.
+
+A task may run its primitives in more than one order (a primitive inserted when the start
+demands it). The simulator's tasks declare the orders and the dataset schema stores them; the
+two must agree on what an order means tick by tick, and neither may import the other, so the
+few rules live here, on names, ids and tick counts only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from itertools import pairwise
+
+import numpy as np
+
+
+def order_ids(
+    primitive_names: Sequence[str], orders: Sequence[Sequence[str]]
+) -> tuple[tuple[int, ...], ...]:
+    """Declared orders (by primitive name) as primitive ids; none declared: all, in order.
+
+    Raises ``ValueError`` naming an unknown primitive, an empty or repeated order, or a
+    primitive run twice back to back (its two runs would be one in the per-tick ids).
+    """
+    names = tuple(primitive_names)
+    if not orders:
+        return (tuple(range(len(names))),)
+    ids: list[tuple[int, ...]] = []
+    for order in orders:
+        if not order:
+            raise ValueError("a primitive sequence must name at least one primitive")
+        unknown = [p for p in order if p not in names]
+        if unknown:
+            raise ValueError(
+                f"primitive sequence {list(order)} names unknown primitive(s) {unknown}; "
+                f"the task has {list(names)}"
+            )
+        if any(a == b for a, b in pairwise(order)):
+            raise ValueError(
+                f"primitive sequence {list(order)} runs a primitive twice back to back; the "
+                "data could not tell the two runs apart"
+            )
+        ids.append(tuple(names.index(p) for p in order))
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"primitive sequences {[list(o) for o in orders]} repeat an order")
+    return tuple(ids)
+
+
+def order_tick_ids(order: Sequence[int], primitive_ticks: Sequence[int]) -> np.ndarray:
+    """Primitive id of every tick of a demo that runs ``order`` (its own length)."""
+    lengths = [int(primitive_ticks[p]) for p in order]
+    return np.repeat(np.asarray(order, dtype=np.int64), lengths)
+
+
+def order_name(order: Sequence[int], primitive_names: Sequence[str]) -> str:
+    """An order written out: "grasp > move > ..."."""
+    return " > ".join(primitive_names[p] for p in order)
