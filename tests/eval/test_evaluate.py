@@ -69,6 +69,16 @@ def test_expert_through_the_control_path_is_the_upper_bound(
         assert npz["std"].shape == (4, 70, 21) and not npz["std"].any()
 
 
+def test_several_primitive_orders_are_refused_before_any_rollout(
+    turn_demos: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "turn"
+    request = EvaluationRequest(test_path=turn_demos, out=out, command="test")
+    with pytest.raises(HdrilError, match=r"runs 2 primitive orders.*evaluation assumes"):
+        evaluate(request)
+    assert not out.exists()
+
+
 def test_hdr_il_evaluation_writes_everything(
     trained: dict[str, Path], table_lift_test: Path, tmp_path: Path, capsys
 ) -> None:

@@ -227,6 +227,8 @@ def project(
     meta = dataset.meta
     if request.task is not None and request.task != meta.task:
         raise HdrilError(f"{request.test_path}: a {meta.task} dataset, not {request.task}")
+    # before any rollout: the errors and the executed schedules assume one primitive order
+    DataSpec.from_meta(meta).require_fixed_sequence("evaluation")
     arrays = dataset.load(("states", "primitive", "phase", "parameters"))
     if len(arrays) == 0:
         raise HdrilError(f"{request.test_path}: holds no demos")
