@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from hdril.cli import main as hdril
 from hdril.errors import HdrilError
@@ -30,8 +31,8 @@ def test_unknown_variants_and_scales_are_named(tmp_path: Path) -> None:
         available_variants(CONF, "table_lift", ("gru_gru",))
     with pytest.raises(HdrilError, match="--scale must be one of"):
         Reproduction(ReproduceRequest("table_lift", "huge", tmp_path, conf_dir=CONF))
-    with pytest.raises(HdrilError, match=r"runs 2 primitive orders.*hdril generate"):
-        Reproduction(ReproduceRequest("table_lift_turn", "small", tmp_path, conf_dir=CONF))
+    with pytest.raises(HdrilError, match=r"--task: unknown task 'table_flip'"):
+        Reproduction(ReproduceRequest("table_flip", "small", tmp_path, conf_dir=CONF))
     assert not list(tmp_path.iterdir()), "refused before anything was written"
 
 
@@ -102,6 +103,33 @@ def test_tuning_gives_each_family_its_own_recipe_overlay(tmp_path: Path) -> None
     untuned = Reproduction(dataclasses.replace(request, tune=None))
     assert "tuned" not in " ".join(untuned.fit_args("gru_gru"))
     assert untuned.total_steps == run.total_steps - 3  # one tuning step per family
+
+
+def test_recipes_of_another_run_replace_tuning(tmp_path: Path) -> None:
+    source = tmp_path / "wide" / "tuned"
+    source.mkdir(parents=True)
+    for family, lr in (("single", 1e-4), ("multi", 2e-4)):
+        (source / f"{family}.yaml").write_text(f"model:\n  init_args:\n    encoder_lr: {lr}\n")
+    out = tmp_path / "turn"
+    request = ReproduceRequest(
+        "table_lift_turn", "paper", out, conf_dir=CONF, recipes=source,
+        variants=("gru_gru", "resint_multi"),
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    with pytest.raises(HdrilError, match=r"no recipe for planner \(expected planner.yaml"):
+        run.tune()
+    (source / "planner.yaml").write_text("data:\n  batch_size: 8\n")
+    run.tune()
+    recipe = yaml.safe_load((out / "tuned" / "multi.yaml").read_text())
+    assert recipe == {"model": {"init_args": {"encoder_lr": 2e-4}}}
+    assert "Reused by --recipes from" in (out / "tuned" / "multi.yaml").read_text()
+    args = run.fit_args("resint_multi")
+    assert args[-1 - args[::-1].index("-c") + 1] == str(out / "tuned" / "multi.yaml")
+    assert f"--recipes {source}" in request.command_line()
+    with pytest.raises(HdrilError, match="excludes --tune"):
+        dataclasses.replace(request, tune=2).check()
+    with pytest.raises(HdrilError, match="no such folder"):
+        dataclasses.replace(request, recipes=tmp_path / "nowhere").check()
 
 
 @pytest.mark.parametrize(("tune_workers", "workers"), [(None, 1), (2, 2)])
@@ -285,7 +313,6 @@ def test_small_scale_end_to_end_and_resume(tmp_path: Path, capsys) -> None:
 
 @pytest.mark.slow
 def test_small_scale_tuning_gives_every_fit_its_familys_recipe(tmp_path: Path) -> None:
-    import yaml
 
     out = tmp_path / "tuned"
     args = [

@@ -365,6 +365,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         tune_storage=args.tune_storage,
         tune_workers=args.tune_workers,
         pushes=args.pushes,
+        recipes=Path(args.recipes) if args.recipes else None,
         budgets=budgets,
         seeds=tuple(args.seeds) if args.seeds is not None else None,
         baselines=() if args.no_baselines else (tuple(args.baselines) if args.baselines else None),
@@ -689,6 +690,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="trials run at once, each with cores / N threads (default: --jobs); e.g. "
         "--tune-workers 2 --jobs 1 tunes on two one-thread workers and then trains one model at "
         "a time on the whole machine",
+    )
+    rp.add_argument(
+        "--recipes",
+        metavar="DIR",
+        help="instead of --tune, reuse the recipes another run tuned (its tuned/ folder: "
+        "single.yaml, multi.yaml, planner.yaml), e.g. a related task's; copied into <out>/tuned",
     )
     rp.add_argument(
         "--pushes",

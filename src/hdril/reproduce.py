@@ -136,6 +136,7 @@ class ReproduceRequest:
     tune_storage: str | None = None  # the studies' storage; None: <out>/tuning/optuna.db
     tune_workers: int | None = None  # parallel trials of a study; None: ``jobs``
     pushes: int | None = None  # push seed: every row evaluated a second time under pushes
+    recipes: Path | None = None  # another run's tuned/ folder: its recipes instead of tuning
 
     @property
     def train_seeds(self) -> tuple[int, ...]:
@@ -169,6 +170,8 @@ class ReproduceRequest:
                 args += ["--tune-workers", str(self.tune_workers)]
         if self.pushes is not None:
             args += ["--pushes", str(self.pushes)]
+        if self.recipes is not None:
+            args += ["--recipes", str(self.recipes)]
         return shlex.join(args)
 
     def check(self) -> None:
@@ -187,15 +190,9 @@ class ReproduceRequest:
         if not 0 <= self.seed <= 2**32 - 1:
             raise HdrilError(f"--seed must be between 0 and {2**32 - 1}, got {self.seed}")
         try:
-            orders = task_class(self.task).order_names()
+            task_class(self.task)
         except ValueError as exc:
             raise HdrilError(f"--task: {exc}") from None
-        if len(orders) > 1:  # refused before minutes of data generation, not after
-            raise HdrilError(
-                f"--task {self.task}: its expert runs {len(orders)} primitive orders, which the "
-                "models, the planner and the evaluation do not handle yet; generate its data "
-                "with hdril generate"
-            )
         for name, budget in self.budgets.items():
             if not _is_duration(budget):
                 raise HdrilError(f"--budget {name}={budget}: expected a positive DD:HH:MM:SS")
@@ -210,6 +207,11 @@ class ReproduceRequest:
             raise HdrilError(f"--tune-budget {self.tune_budget}: expected a positive DD:HH:MM:SS")
         if self.tune is None and (self.tune_budget or self.tune_storage or self.tune_workers):
             raise HdrilError("--tune-budget, --tune-storage and --tune-workers need --tune TRIALS")
+        if self.recipes is not None:
+            if self.tune is not None:
+                raise HdrilError("--recipes reuses recipes tuned before; it excludes --tune")
+            if not self.recipes.is_dir():
+                raise HdrilError(f"--recipes {self.recipes}: no such folder")
         if self.pushes is not None:
             if not 0 <= self.pushes <= 2**32 - 1:
                 raise HdrilError(f"--pushes must be between 0 and {2**32 - 1}, got {self.pushes}")
@@ -387,6 +389,9 @@ class Reproduction:
         best trial's values become ``tuned/<family>.yaml``. Resumes: a study already holding
         its trials only re-exports its best."""
         req = self.request
+        if req.recipes is not None:
+            self.reuse_recipes(req.recipes)
+            return
         if req.tune is None:
             return
         database = self.out / "tuning" / "optuna.db"
@@ -421,6 +426,22 @@ class Reproduction:
             _run(_hdril(*best), log, threads=1)
             self._done(f"tune {family}")
 
+    def reuse_recipes(self, source: Path) -> None:
+        """``--recipes``: each family's recipe as another run tuned it (e.g. on a related task),
+        copied into ``tuned/`` so this run's folder says what its fits used."""
+        missing = [f for f in self.families() if not (source / f"{f}.yaml").is_file()]
+        if missing:
+            raise HdrilError(
+                f"--recipes {source}: no recipe for {', '.join(missing)} "
+                f"(expected {', '.join(f'{f}.yaml' for f in missing)}, as a run's tuned/ holds)"
+            )
+        for family in self.families():
+            target = self.tuned_config(family)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            text = (source / f"{family}.yaml").read_text()
+            target.write_text(f"# Reused by --recipes from {source / f'{family}.yaml'}\n{text}")
+            self.say(f"recipe: {family} from {source / f'{family}.yaml'} (not tuned here)")
+
     # -- training ------------------------------------------------------------------------------
     def is_baseline(self, name: str) -> bool:
         return name in self.baselines
@@ -441,7 +462,7 @@ class Reproduction:
             profile = self.scale.planner_profile if name == PLANNER else self.scale.profile
             args += ["-c", str(self.conf / profile)]
             family = self.family_of(name)
-            if req.tune is not None and family is not None:
+            if (req.tune is not None or req.recipes is not None) and family is not None:
                 args += ["-c", str(self.tuned_config(family))]
             budget = (
                 req.budgets.get(name) or self.scale.budgets.get(name) or self.scale.default_budget

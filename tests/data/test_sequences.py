@@ -12,6 +12,7 @@ import pytest
 from hdril.data.datamodule import DemoDataModule
 from hdril.data.reader import DemoDataset, validate_dataset
 from hdril.data.schema import FORMAT_VERSION, PAD
+from hdril.data.spec import DataSpec
 from hdril.data.writer import DatasetWriter
 from hdril.errors import DatasetError, HdrilError
 from hdril.sim.pushes import PushRule
@@ -53,9 +54,44 @@ def test_validation_names_a_demo_off_its_order(turn_demos: Path, tmp_path: Path)
     assert any("outside the 2 declared" in p for p in validate_dataset(path)[1])
 
 
-def test_models_refuse_several_orders_by_name(turn_demos: Path) -> None:
-    with pytest.raises(HdrilError, match=r"runs 2 primitive orders.*DataModule"):
-        _ = DemoDataModule(turn_demos).spec
+def test_datamodule_masks_padding_and_places_windows_by_order(turn_demos: Path) -> None:
+    raw = DemoDataset(turn_demos).load()
+    data = DemoDataModule(turn_demos, windows="primitive", val_fraction=0.0, batch_size=6)
+    spec = data.spec
+    assert spec.primitive_sequences == TableLiftTurnTask.sequences() and not spec.fixed_sequence
+    # statistics over the ticks the demos ran: the padding (repeated last ticks) left out
+    ran = raw.states[raw.primitive >= 0]
+    np.testing.assert_allclose(spec.norm_mean, ran.mean(axis=0), rtol=1e-5, atol=1e-7)
+    assert len(ran) == sum(spec.sequence_ticks(int(s)) for s in raw.sequence) < 6 * 82
+    data.setup("fit")
+    batch = next(iter(data.train_dataloader()))
+    by_index = {int(i): k for k, i in enumerate(batch["index"])}
+    turn = spec.primitive_names.index("turn")
+    move = spec.primitive_names.index("move")
+    for k, index in enumerate(raw.index):
+        row, order = by_index[int(index)], int(raw.sequence[k])
+        assert int(batch["sequence"][row]) == order
+        assert int(batch["valid"][row].sum()) == spec.sequence_ticks(order)
+        assert bool(batch["window_mask"][row, turn]) == (order == 1)
+        assert bool(batch["window_mask"][row].sum() == len(spec.primitive_sequences[order]))
+        # move's window starts where this demo's own order puts it (after grasp, or turn)
+        start = 10 if order == 0 else 22
+        np.testing.assert_allclose(
+            batch["windows"][move][row].numpy(), raw.states[k, start - 1 : start + 12], rtol=1e-6
+        )
+        if order == 0:
+            assert not batch["windows"][turn][row].any(), "a skipped primitive's window is zeros"
+    assert [w.shape[1] for w in batch["windows"]] == [10, 13, 13, 13, 13, 13, 13]
+
+
+def test_a_primitive_first_in_one_order_and_later_in_another_is_refused(turn_demos: Path) -> None:
+    spec = DemoDataModule(turn_demos).spec.to_dict()
+    spec |= {"windows": "primitive", "primitive_sequences": [[0, 2, 3, 4, 5, 6], [2, 3]]}
+    with pytest.raises(HdrilError, match=r"\['move'\] start some orders and follow"):
+        DataSpec.from_dict(spec)
+    spec["primitive_sequences"] = [[0, 9]]
+    with pytest.raises(HdrilError, match=r"sequence \[0, 9\] is empty or names an id outside"):
+        DataSpec.from_dict(spec)
 
 
 def test_header_with_an_impossible_order_is_refused(turn_demos: Path, tmp_path: Path) -> None:

@@ -11,7 +11,9 @@ import torch
 
 from hdril.cli import main as hdril
 from hdril.data.datamodule import DemoDataModule
+from hdril.data.reader import DemoDataset
 from hdril.errors import HdrilError
+from hdril.eval import results
 from hdril.eval.evaluate import EvaluationRequest, default_label, error_table, evaluate
 from hdril.eval.stats import Rate, wilson_interval
 from tests.conftest import fit_tiny
@@ -69,14 +71,23 @@ def test_expert_through_the_control_path_is_the_upper_bound(
         assert npz["std"].shape == (4, 70, 21) and not npz["std"].any()
 
 
-def test_several_primitive_orders_are_refused_before_any_rollout(
+def test_the_expert_on_several_primitive_orders_runs_each_demo_to_its_own_end(
     turn_demos: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "turn"
-    request = EvaluationRequest(test_path=turn_demos, out=out, command="test")
-    with pytest.raises(HdrilError, match=r"runs 2 primitive orders.*evaluation assumes"):
-        evaluate(request)
-    assert not out.exists()
+    result = evaluate(EvaluationRequest(test_path=turn_demos, out=out, command="test"))
+    raw = DemoDataset(turn_demos).load()
+    assert result["success"]["open_loop"]["successes"] == 6
+    assert max(result["errors"]["mean_cm"]) == 0.0 and result["errors"]["all_mean_cm"] == 0.0
+    turned = int((raw.sequence == 1).sum())
+    assert result["primitive_orders"][1]["starts"] == turned and 0 < turned < 6
+    for rollout, order in zip(result["rollouts"], raw.sequence):
+        assert ("turn" in rollout["true_sequence"]) == (order == 1)
+    with np.load(out / "projections.npz") as npz:
+        np.testing.assert_array_equal(npz["true_primitive"], raw.primitive)
+    projections = results.load_projections(out / "projections.npz")
+    short = int(np.argmin(raw.sequence))
+    assert projections.boundaries(short)[-1] == (58, 70, "retract"), "no padding run"
 
 
 def test_hdr_il_evaluation_writes_everything(

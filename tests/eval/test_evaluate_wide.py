@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from hdril.cli import main as hdril
+from hdril.training import main as lightning
 from tests.conftest import fit_tiny, make_dataset
 
 
@@ -42,3 +43,42 @@ def test_hdr_il_trains_on_a_wide_task_and_is_evaluated_under_pushes(
     assert all(r["push"]["entity"] == pushed for r in result["rollouts"])
     with np.load(out / "projections.npz") as npz:
         assert npz["mean"].shape == (2, *shape)
+
+
+def test_hdr_il_and_the_baselines_on_two_primitive_orders(tmp_path: Path) -> None:
+    """table_lift_turn: the planner must choose whether to turn; the others run the true order."""
+    task = "table_lift_turn"
+    train = make_dataset(tmp_path / "train.h5", task, "train", 6)
+    test = make_dataset(tmp_path / "test.h5", task, "test", 3)
+    runs = tmp_path / "runs"
+    checkpoints = {name: fit_tiny(name, train, test, runs, task, 2) for name in NAMES}
+    args = ["fit", "-c", str(ROOT / "conf/table_lift/ridge_multi.yaml"), "--run_root", str(runs)]
+    args += ["--data.train_path", str(train), "--data.test_path", str(test)]
+    assert lightning([*args, "--data.val_fraction", "0.5"]) == 0  # both orders validated
+    checkpoints["ridge_multi"] = runs / task / "ridge_multi" / "seed0" / "checkpoints" / "best.ckpt"
+    outcomes = {}
+    for name, extra in (
+        ("hdr_il", ["--ckpt", str(checkpoints["resint_multi"]), "--planner"]),
+        ("gru_gru", ["--ckpt"]),
+        ("ridge_multi", ["--ckpt"]),
+    ):
+        ckpt = checkpoints["planner" if name == "hdr_il" else name]
+        out = tmp_path / name
+        args = ["evaluate", "--task", task, *extra, str(ckpt), "--test", str(test)]
+        assert hdril([*args, "--samples", "1", "--out", str(out), "--quiet"]) == 0
+        outcomes[name] = json.loads((out / "evaluation.json").read_text())
+    hdr_il, ridge = outcomes["hdr_il"], outcomes["ridge_multi"]
+    assert hdr_il["order_source"] == "planner" and ridge["order_source"] == "true"
+    assert [o["starts"] for o in ridge["primitive_orders"]] == [1, 2]
+    assert hdr_il["success"]["replanned"]["trials"] == 3 and hdr_il["planner_accuracy"] >= 0
+    for rollout in ridge["rollouts"]:  # without a planner the true order is what runs
+        assert rollout["sequence"] == rollout["true_sequence"]
+        assert rollout["replanned_sequence"] == rollout["true_sequence"]
+    assert outcomes["gru_gru"]["success"]["replanned"] is None
+    for result in outcomes.values():
+        errors = result["errors_by_primitive"]
+        assert errors["names"][1] == "turn" and np.isfinite(errors["mean_cm"]).all()
+
+
+NAMES = ("resint_multi", "planner", "gru_gru")
+ROOT = Path(__file__).resolve().parents[2]

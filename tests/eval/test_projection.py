@@ -66,8 +66,8 @@ def test_single_model_predicts_everything_in_one_segment(specs: dict, start: np.
     torch.manual_seed(0)
     model = V.GruGru(data=specs["demo"], **SMALL)
     out = Projector(model).project(start[:1])
-    assert out.sequence == [0]
-    assert out.mean.shape == (70, 21)
+    assert out.sequence == list(range(6))  # what is executed: the one order, whole
+    assert out.mean.shape == (70, 21) and out.executed.shape == (70, 21)
     np.testing.assert_array_equal(out.primitive, model.spec.tick_primitive())
 
 

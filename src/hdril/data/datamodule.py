@@ -30,7 +30,13 @@ from hdril.errors import DatasetError, HdrilError
 
 
 class DemoSequences(Dataset):
-    """Demos as float32 tensors; item ``k`` is a dict of one demo (and its windows)."""
+    """Demos as float32 tensors; item ``k`` is a dict of one demo (and its windows).
+
+    ``valid`` marks the ticks a demo really ran (a demo of a shorter primitive order is padded).
+    With a ``spec`` of ``windows: primitive`` an item also holds one window per primitive, where
+    the demo's own order puts it, and ``window_mask`` says which primitives the demo runs (the
+    windows of the others are zeros, of the right length, and must be left out of any loss).
+    """
 
     def __init__(
         self,
@@ -38,13 +44,26 @@ class DemoSequences(Dataset):
         primitive: np.ndarray,
         phase: np.ndarray,
         index: np.ndarray,
-        window_bounds: list[tuple[int, int]] | None = None,
+        sequence: np.ndarray | None = None,
+        spec: DataSpec | None = None,
     ) -> None:
         self.states = torch.as_tensor(states, dtype=torch.float32)
         self.primitive = torch.as_tensor(primitive, dtype=torch.long)
         self.phase = torch.as_tensor(phase, dtype=torch.long)
         self.index = torch.as_tensor(index, dtype=torch.long)
-        self.window_bounds = window_bounds
+        n = self.states.shape[0]
+        sequence = np.zeros(n, dtype=np.int64) if sequence is None else np.asarray(sequence)
+        self.sequence = torch.as_tensor(sequence, dtype=torch.long)
+        self.valid = self.primitive >= 0
+        self.window_starts: torch.Tensor | None = None
+        self.window_lengths: list[int] = []
+        if spec is not None and spec.windows == "primitive":
+            starts = np.full((spec.num_sequences, spec.num_primitives), -1, dtype=np.int64)
+            for s in range(spec.num_sequences):
+                for p, a, _ in spec.sequence_windows(s):
+                    starts[s, p] = a
+            self.window_starts = torch.as_tensor(starts[sequence])  # (N, P), -1: not run
+            self.window_lengths = [spec.window_length(p) for p in range(spec.num_primitives)]
 
     def __len__(self) -> int:
         return int(self.states.shape[0])
@@ -55,9 +74,18 @@ class DemoSequences(Dataset):
             "primitive": self.primitive[k],
             "phase": self.phase[k],
             "index": self.index[k],
+            "sequence": self.sequence[k],
+            "valid": self.valid[k],
         }
-        if self.window_bounds is not None:
-            item["windows"] = [self.states[k, a:b] for a, b in self.window_bounds]
+        if self.window_starts is not None:
+            windows = []
+            for a, length in zip(self.window_starts[k].tolist(), self.window_lengths):
+                if a >= 0:
+                    windows.append(self.states[k, a : a + length])
+                else:
+                    windows.append(self.states.new_zeros(length, self.states.shape[-1]))
+            item["windows"] = windows
+            item["window_mask"] = self.window_starts[k] >= 0
         return item
 
 
@@ -139,12 +167,13 @@ class DemoDataModule(L.LightningDataModule):
 
     @cached_property
     def _train_arrays(self) -> tuple[np.ndarray, ...]:
-        arrays = DemoDataset(self.train_path).load(("states", "primitive", "phase"))
+        arrays = DemoDataset(self.train_path).load(("states", "primitive", "phase", "sequence"))
         if len(arrays) == 0:
             raise DatasetError(f"{self.train_path}: holds no demos")
         require_finite(Path(self.train_path), arrays, ("states",))
         n = len(arrays) if self.max_demos is None else min(self.max_demos, len(arrays))
-        return arrays.states[:n], arrays.primitive[:n], arrays.phase[:n], arrays.index[:n]
+        fields = (arrays.states, arrays.primitive, arrays.phase, arrays.index, arrays.sequence)
+        return tuple(a[:n] for a in fields)
 
     @cached_property
     def split(self) -> tuple[np.ndarray, np.ndarray]:
@@ -154,12 +183,11 @@ class DemoDataModule(L.LightningDataModule):
     @cached_property
     def spec(self) -> DataSpec:
         """Layout and statistics for the model; LightningCLI links it to ``model.data``."""
-        layout = DataSpec.from_meta(self.meta, self.observed, self.windows)
-        layout.require_fixed_sequence("the DataModule (the dynamics models and the planner)")
         mean = std = None
         if self.normalize:
-            states = self._train_arrays[0][self.split[0]]
-            flat = states.reshape(-1, states.shape[-1])
+            rows = self.split[0]
+            states, primitive = self._train_arrays[0][rows], self._train_arrays[1][rows]
+            flat = states[primitive >= 0]  # the ticks demos ran, not a shorter order's padding
             mean = flat.mean(axis=0)
             std = np.maximum(flat.std(axis=0), self.min_std)
         return DataSpec.from_meta(self.meta, self.observed, self.windows, mean, std)
@@ -169,9 +197,10 @@ class DemoDataModule(L.LightningDataModule):
         return self.spec.to_dict()
 
     def _subset(self, rows: np.ndarray) -> DemoSequences:
-        states, primitive, phase, index = self._train_arrays
-        bounds = self.spec.window_bounds() if self.windows == "primitive" else None
-        return DemoSequences(states[rows], primitive[rows], phase[rows], index[rows], bounds)
+        states, primitive, phase, index, sequence = self._train_arrays
+        return DemoSequences(
+            states[rows], primitive[rows], phase[rows], index[rows], sequence[rows], self.spec
+        )
 
     def _test_set(self) -> DemoSequences:
         if self.test_path is None:
@@ -180,12 +209,18 @@ class DemoDataModule(L.LightningDataModule):
         why = self.spec.compatible_with(dataset.meta)
         if why:
             raise DatasetError(f"{self.test_path}: does not match {self.train_path}: {why}")
-        arrays = dataset.load(("states", "primitive", "phase"))
+        arrays = dataset.load(("states", "primitive", "phase", "sequence"))
         if len(arrays) == 0:
             raise DatasetError(f"{self.test_path}: holds no demos")
         require_finite(Path(self.test_path), arrays, ("states",))
-        bounds = self.spec.window_bounds() if self.windows == "primitive" else None
-        return DemoSequences(arrays.states, arrays.primitive, arrays.phase, arrays.index, bounds)
+        return DemoSequences(
+            arrays.states,
+            arrays.primitive,
+            arrays.phase,
+            arrays.index,
+            arrays.sequence,
+            self.spec,
+        )
 
     # -- Lightning hooks -------------------------------------------------------------------
     def setup(self, stage: str) -> None:

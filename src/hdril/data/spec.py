@@ -14,8 +14,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hdril.data.schema import DatasetMeta
+from hdril.data.schema import PAD, DatasetMeta
 from hdril.errors import HdrilError
+from hdril.orders import order_name, order_tick_ids
 
 Windows = Literal["demo", "primitive"]
 POSITION_COMPONENTS = ("x", "y", "z")
@@ -52,13 +53,31 @@ class DataSpec:
             raise HdrilError(f"observed must be at least 1 state, got {self.observed}")
         if self.windows not in ("demo", "primitive"):
             raise HdrilError(f"windows must be 'demo' or 'primitive', got {self.windows!r}")
-        if self.windows == "primitive" and self.observed >= self.primitive_ticks[0]:
-            raise HdrilError(
-                f"observed={self.observed} leaves nothing to predict in the first primitive "
-                f"({self.primitive_names[0]}, {self.primitive_ticks[0]} ticks)"
-            )
-        if self.observed >= self.num_ticks:
-            raise HdrilError(f"observed={self.observed} leaves nothing of {self.num_ticks} ticks")
+        for order in self.primitive_sequences:
+            if not order or any(not 0 <= p < self.num_primitives for p in order):
+                raise HdrilError(
+                    f"primitive sequence {list(order)} is empty or names an id outside the "
+                    f"{self.num_primitives} primitives"
+                )
+        firsts = {order[0] for order in self.primitive_sequences}
+        if self.windows == "primitive":
+            for p in sorted(firsts):
+                if self.observed >= self.primitive_ticks[p]:
+                    raise HdrilError(
+                        f"observed={self.observed} leaves nothing to predict in the first "
+                        f"primitive ({self.primitive_names[p]}, {self.primitive_ticks[p]} ticks)"
+                    )
+            later = {p for order in self.primitive_sequences for p in order[1:]}
+            both = sorted(firsts & later)
+            if both:
+                raise HdrilError(
+                    f"primitive(s) {[self.primitive_names[p] for p in both]} start some orders "
+                    "and follow another primitive in others: their per-primitive windows would "
+                    "differ in length (the first primitive's seed is its own first states)"
+                )
+        shortest = min(self.sequence_ticks(s) for s in range(self.num_sequences))
+        if self.observed >= shortest:
+            raise HdrilError(f"observed={self.observed} leaves nothing of {shortest} ticks")
 
     # -- construction ----------------------------------------------------------------------
     @classmethod
@@ -144,28 +163,81 @@ class DataSpec:
                 "several orders yet"
             )
 
-    def primitive_bounds(self) -> list[tuple[int, int]]:
-        """[start, end) tick range of each primitive."""
-        self.require_fixed_sequence("per-primitive tick ranges")
-        ends = np.cumsum(self.primitive_ticks).tolist()
-        starts = [0, *ends[:-1]]
-        return list(zip(starts, ends))
+    @property
+    def num_sequences(self) -> int:
+        return len(self.primitive_sequences)
 
-    def window_bounds(self) -> list[tuple[int, int]]:
-        """[start, end) of each primitive's window: ``observed`` seed states, then its targets.
+    def sequence_ticks(self, sequence: int) -> int:
+        """Ticks of a demo that runs order ``sequence`` (its padding starts there)."""
+        return sum(self.primitive_ticks[p] for p in self.primitive_sequences[sequence])
+
+    def sequence_bounds(self, sequence: int) -> list[tuple[int, int, int]]:
+        """(primitive, start, end) of each primitive of order ``sequence``, in its order."""
+        out, start = [], 0
+        for p in self.primitive_sequences[sequence]:
+            end = start + self.primitive_ticks[p]
+            out.append((p, start, end))
+            start = end
+        return out
+
+    def sequence_windows(self, sequence: int) -> list[tuple[int, int, int]]:
+        """(primitive, start, end) of each window of order ``sequence``: ``observed`` seed
+        states, then the primitive's ticks.
 
         The first primitive's seed is the demo's first ``observed`` states (so it predicts its own
         remaining ticks); later ones are seeded by the last ``observed`` states of the ticks before
         them, which at chained prediction time are the previous sub-model's predictions.
         """
-        return [(0 if s == 0 else s - self.observed, e) for s, e in self.primitive_bounds()]
+        k = self.observed
+        return [(p, 0 if s == 0 else s - k, e) for p, s, e in self.sequence_bounds(sequence)]
+
+    def window_length(self, primitive: int) -> int:
+        """Length of ``primitive``'s window, the same in every order that runs it."""
+        first = any(s[0] == primitive for s in self.primitive_sequences)
+        return self.primitive_ticks[primitive] + (0 if first else self.observed)
+
+    def runs(self, sequence: int, primitive: int) -> bool:
+        return primitive in self.primitive_sequences[sequence]
+
+    def tick_primitives(self, sequence: int) -> np.ndarray:
+        """(T,) primitive id per tick of a demo that runs order ``sequence``, PAD past its end."""
+        ticks = order_tick_ids(self.primitive_sequences[sequence], self.primitive_ticks)
+        padded = np.full(self.num_ticks, PAD, dtype=np.int64)
+        padded[: ticks.size] = ticks
+        return padded
+
+    def tick_phases(self, sequence: int) -> np.ndarray:
+        """(T,) phase id per tick of order ``sequence``, PAD past its end."""
+        primitive = self.tick_primitives(sequence)
+        phases = np.asarray(self.primitive_phases, dtype=np.int64)[np.maximum(primitive, 0)]
+        return np.where(primitive == PAD, PAD, phases)
+
+    def order_name(self, sequence: int) -> str:
+        return order_name(self.primitive_sequences[sequence], self.primitive_names)
+
+    def sequence_of(self, order: Sequence[int]) -> int | None:
+        """Which declared order ``order`` (primitive ids) is, or None."""
+        order = tuple(int(p) for p in order)
+        return self.primitive_sequences.index(order) if order in self.primitive_sequences else None
+
+    # -- the one-order layout (every primitive once, in order) -----------------------------
+    def primitive_bounds(self) -> list[tuple[int, int]]:
+        """[start, end) tick range of each primitive (data with one order only)."""
+        self.require_fixed_sequence("per-primitive tick ranges")
+        return [(s, e) for _, s, e in self.sequence_bounds(0)]
+
+    def window_bounds(self) -> list[tuple[int, int]]:
+        """[start, end) of each primitive's window (data with one order only)."""
+        self.require_fixed_sequence("per-primitive windows")
+        return [(s, e) for _, s, e in self.sequence_windows(0)]
 
     def tick_primitive(self) -> np.ndarray:
         self.require_fixed_sequence("a per-tick primitive layout")
-        return np.repeat(np.arange(self.num_primitives), self.primitive_ticks)
+        return self.tick_primitives(0)
 
     def tick_phase(self) -> np.ndarray:
-        return np.asarray(self.primitive_phases)[self.tick_primitive()]
+        self.require_fixed_sequence("a per-tick phase layout")
+        return self.tick_phases(0)
 
     def entity_feature_indices(self, entities: Sequence[str]) -> list[int]:
         prefixes = tuple(f"{e}." for e in entities)

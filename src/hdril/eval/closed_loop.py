@@ -30,6 +30,7 @@ class ReplanJob:
     observed: np.ndarray  # (k, F): the demo's observed start states
     seed: int
     push: Push | None = None  # a disturbance during execution (hdril.sim.pushes)
+    sequence: int = 0  # the start's true primitive order: what runs without a planner
 
 
 @dataclass
@@ -46,6 +47,7 @@ def replan_rollout(
 ) -> ReplanResult:
     """Execute one start, re-projecting each primitive from the simulator's actual states."""
     projector.reseed(job.seed)
+    projector.use_sequence(job.sequence)
     executor.reset(job.parameters, job.push)
     observed = np.asarray(job.observed, dtype=np.float64)
     k = len(observed)

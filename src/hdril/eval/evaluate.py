@@ -138,6 +138,8 @@ def error_table(
         torch.as_tensor(projected[:, k:]), torch.as_tensor(demos[:, k:]), spec.position_indices()
     )
     g = torch.as_tensor(groups[:, k:], dtype=torch.long)
+    ran = g >= 0  # a shorter primitive order's padding (PAD) is no demonstrated tick
+    errors, g = errors[ran], g[ran]
     mean, std = grouped_error(errors, g, len(names))
     return {
         "names": list(names),
@@ -160,7 +162,8 @@ class Projected:
     index: np.ndarray  # (N,) demo indices of the starts
     demos: np.ndarray  # (N, T, F)
     parameters: np.ndarray  # (N, P)
-    true_primitive: np.ndarray  # (N, T)
+    sequence: np.ndarray  # (N,) the primitive order each demo ran
+    true_primitive: np.ndarray  # (N, T), PAD past a shorter order's end
     true_phase: np.ndarray  # (N, T)
     mean: np.ndarray  # (N, T, F) projected mean
     std: np.ndarray  # (N, T, F) spread of the latent samples
@@ -227,15 +230,14 @@ def project(
     meta = dataset.meta
     if request.task is not None and request.task != meta.task:
         raise HdrilError(f"{request.test_path}: a {meta.task} dataset, not {request.task}")
-    # before any rollout: the errors and the executed schedules assume one primitive order
-    DataSpec.from_meta(meta).require_fixed_sequence("evaluation")
-    arrays = dataset.load(("states", "primitive", "phase", "parameters"))
+    arrays = dataset.load(("states", "primitive", "phase", "parameters", "sequence"))
     if len(arrays) == 0:
         raise HdrilError(f"{request.test_path}: holds no demos")
     require_finite(request.test_path, arrays, ("states", "parameters"))
     n = len(arrays) if request.max_starts is None else min(request.max_starts, len(arrays))
     demos, parameters, index = arrays.states[:n], arrays.parameters[:n], arrays.index[:n]
     true_primitive, true_phase = arrays.primitive[:n], arrays.phase[:n]
+    sequence = arrays.sequence[:n].astype(np.int64)
     model, planner = _load_models(request)
     spec = model.spec if model is not None else DataSpec.from_meta(meta)
     why = spec.compatible_with(meta)
@@ -250,12 +252,16 @@ def project(
     if model is None:
         mean, std = demos.astype(np.float64), np.zeros_like(demos, dtype=np.float64)
         predicted_primitive = true_primitive.astype(np.int64)
-        executed = [(demos[i], true_primitive[i].astype(np.int64)) for i in range(n)]
+        ran = [meta.sequence_ticks(int(s)) for s in sequence]  # not the padding after
+        executed = [
+            (demos[i, : ran[i]], true_primitive[i, : ran[i]].astype(np.int64)) for i in range(n)
+        ]
     else:
         projector = Projector(model, planner, samples=request.samples, seed=request.seed)
         k = spec.observed
         for i in range(n):
-            projections.append(projector.project(demos[i, :k], seed=request.seed + int(index[i])))
+            start, seed = demos[i, :k], request.seed + int(index[i])
+            projections.append(projector.project(start, seed=seed, sequence=int(sequence[i])))
             if progress:
                 progress("project", i + 1, n)
         if not all(np.isfinite(p.executed).all() for p in projections):
@@ -275,6 +281,7 @@ def project(
         index,
         demos,
         parameters,
+        sequence,
         true_primitive,
         true_phase,
         mean,
@@ -311,6 +318,7 @@ def execute(
                 p.demos[i, : p.spec.observed],
                 request.seed + int(p.index[i]),
                 None if pushes is None else pushes[i],
+                int(p.sequence[i]),
             )
             for i in range(p.num_starts)
         ]
@@ -357,14 +365,18 @@ def record(
 
     accuracy = confusion = None
     if planner is not None:
-        value, matrix = planner_accuracy([q.decisions for q in p.projections], spec.num_primitives)
+        value, matrix = planner_accuracy(
+            [q.decisions for q in p.projections],
+            spec.num_primitives,
+            [spec.primitive_sequences[int(s)] for s in p.sequence],
+        )
         accuracy = value
         confusion = {"labels": [*spec.primitive_names, "done"], "matrix": matrix.tolist()}
 
     open_loop, replanned = executed.open_loop, executed.replanned
     rollouts = []
     for i, result in enumerate(open_loop):
-        index = int(p.index[i])
+        index, s = int(p.index[i]), int(p.sequence[i])
         entry = {
             "index": index,
             "success": bool(result.success),
@@ -373,6 +385,7 @@ def record(
             "replanned_reason": None if replanned is None else replanned[i].reason,
             "gif": results.gif_name(index) if index in executed.frames else None,
         }
+        entry["true_sequence"] = [spec.primitive_names[q] for q in spec.primitive_sequences[s]]
         if p.projections:
             entry["sequence"] = [spec.primitive_names[q] for q in p.projections[i].sequence]
         if replanned is not None:
@@ -410,6 +423,13 @@ def record(
         "errors": errors,
         "errors_by_primitive": by_primitive,
         "success": success,
+        # where the executed primitive order comes from: the planner's choices, or the
+        # start's true order (every other row: the order is given, not predicted)
+        "order_source": "planner" if planner is not None else "true",
+        "primitive_orders": [
+            {"order": spec.order_name(s), "starts": int((p.sequence == s).sum())}
+            for s in range(spec.num_sequences)
+        ],
         "planner_accuracy": accuracy,
         "planner_confusion": confusion,
         "baseline_fit": model.fit_report() if isinstance(model, TrajectoryBaseline) else None,
@@ -440,7 +460,7 @@ def evaluate(
         mean=p.mean,
         std=p.std,
         primitive=p.predicted_primitive,
-        true_primitive=p.spec.tick_primitive(),
+        true_primitive=p.true_primitive.astype(np.int64),
         feature_names=tuple(p.spec.feature_names),
         primitive_names=tuple(p.spec.primitive_names),
     )

@@ -100,8 +100,8 @@ def error_table(
         "names": list(names),
         "mean_cm": means,
         "std_cm": stds,
-        "all_mean_cm": float(errors.mean()),
-        "all_std_cm": float(errors.std()),
+        "all_mean_cm": float(errors[g >= 0].mean()),  # not a shorter order's padding
+        "all_std_cm": float(errors[g >= 0].std()),
     }
 
 
@@ -203,7 +203,7 @@ def evaluate_policy(
         mean=executed,
         std=np.zeros_like(executed),
         primitive=arrays.primitive[:n],
-        true_primitive=arrays.primitive[0],
+        true_primitive=arrays.primitive[:n],
         feature_names=tuple(features),
         primitive_names=tuple(meta.primitive_names),
     )

@@ -3,8 +3,10 @@
 Every row of the paper's Table 2 comes out of this one code path:
 
 * a single model predicts all remaining ticks in one go (one "segment");
-* a Multi model without a planner runs the task's true primitive sequence, each sub-model seeded
-  by the last ``observed`` states of the trajectory so far;
+* a Multi model without a planner runs the start's true primitive order (the one its demo ran:
+  a task may declare several), each sub-model seeded by the last ``observed`` states of the
+  trajectory so far; a single model's prediction is executed along that order too (its gripper
+  schedule and its length), as it has no way to say which order it predicted;
 * HDR-IL (a Multi model with a planner) asks the planner at every boundary which primitive comes
   next, or whether the task is done, and runs that primitive's sub-model.
 
@@ -94,6 +96,17 @@ class Projector:
         self.seed = seed
         self.max_segments = max_segments or 2 * spec.num_primitives
         self.generator = torch.Generator().manual_seed(seed)
+        self.sequence = 0  # the true primitive order of the start being projected
+
+    def use_sequence(self, sequence: int) -> None:
+        """The start's true primitive order (an index into the data's declared orders): what a
+        projection without a planner runs, and what a single model's prediction is cut to."""
+        if not 0 <= sequence < self.spec.num_sequences:
+            raise HdrilError(
+                f"primitive order {sequence} is not one of the {self.spec.num_sequences} the "
+                "data declares"
+            )
+        self.sequence = int(sequence)
 
     @property
     def per_primitive(self) -> bool:
@@ -107,12 +120,15 @@ class Projector:
     def choose(self, history: np.ndarray, position: int) -> int:
         """The primitive to run after ``history`` (t, F); ``num_primitives`` means "done".
 
-        Without a planner: the task's true sequence, ``position`` being the segment's number.
+        Without a planner: the start's true order (``use_sequence``), ``position`` being the
+        segment's number.
         """
+        done = self.spec.num_primitives
         if self.planner is None:
             if not self.per_primitive:
-                return 0 if position == 0 else self.spec.num_primitives
-            return position if position < self.spec.num_primitives else self.spec.num_primitives
+                return 0 if position == 0 else done
+            order = self.spec.primitive_sequences[self.sequence]
+            return order[position] if position < len(order) else done
         trajectory = torch.as_tensor(history, dtype=torch.float32).unsqueeze(0)
         probs = self.planner.predict_next(trajectory, trajectory.shape[1])
         return int(probs.argmax(dim=-1)[0])
@@ -153,8 +169,11 @@ class Projector:
         return choice, self.predict(history, choice, first=position == 0)
 
     # -- whole trajectories ----------------------------------------------------------------
-    def project(self, observed: np.ndarray, seed: int | None = None) -> Projection:
-        """Open-loop projection from the raw observed start states (k, F)."""
+    def project(
+        self, observed: np.ndarray, seed: int | None = None, sequence: int | None = None
+    ) -> Projection:
+        """Open-loop projection from the raw observed start states (k, F) of a start whose
+        true primitive order is ``sequence`` (default: the last ``use_sequence``)."""
         spec = self.spec
         k = spec.observed
         if observed.shape != (k, spec.num_features):
@@ -166,10 +185,13 @@ class Projector:
             raise HdrilError("the observed start state holds NaN or infinite values")
         if seed is not None:
             self.reseed(seed)
+        if sequence is not None:
+            self.use_sequence(sequence)
+        layout = spec.tick_primitives(self.sequence)  # a single model's, the true order's
         means = [np.asarray(observed, dtype=np.float64)]
         stds = [np.zeros_like(means[0])]
         labels = [np.full(k, -1, dtype=np.int64)]
-        sequence: list[int] = []
+        order: list[int] = []
         decisions: list[int] = []
         history = means[0]
         position = 0
@@ -179,21 +201,28 @@ class Projector:
                 decisions.append(choice)
             if segment is None:
                 break
-            sequence.append(choice)
+            order.append(choice)
             means.append(segment.mean)
             stds.append(segment.std)
             if self.per_primitive:
                 labels.append(np.full(len(segment.mean), choice, dtype=np.int64))
             else:
-                labels.append(spec.tick_primitive()[k:].astype(np.int64))
+                labels.append(layout[k:])
             history = np.concatenate([history, segment.mean])
             position += 1
         mean, std, primitive = (np.concatenate(x) for x in (means, stds, labels))
         if self.per_primitive:
-            primitive[:k] = sequence[0] if sequence else 0
-        else:
-            primitive[:k] = spec.tick_primitive()[:k]
-        return _fit_length(mean, std, primitive, spec.num_ticks, sequence, decisions)
+            primitive[:k] = order[0] if order else 0
+            return _fit_length(mean, std, primitive, spec.num_ticks, order, decisions)
+        primitive[:k] = layout[:k]
+        projection = _fit_length(mean, std, primitive, spec.num_ticks, order, decisions)
+        ran = spec.sequence_ticks(self.sequence)  # the order's own ticks, not its padding
+        projection.mean[ran:] = projection.mean[ran - 1]
+        projection.std[ran:] = 0.0
+        projection.executed = projection.executed[:ran]
+        projection.executed_primitive = projection.executed_primitive[:ran]
+        projection.sequence = list(spec.primitive_sequences[self.sequence])
+        return projection
 
 
 def _fit_length(
@@ -223,19 +252,25 @@ def _fit_length(
     )
 
 
-def planner_accuracy(decisions: list[list[int]], num_primitives: int) -> tuple[float, np.ndarray]:
+def planner_accuracy(
+    decisions: list[list[int]],
+    num_primitives: int,
+    true_orders: list[tuple[int, ...]] | None = None,
+) -> tuple[float, np.ndarray]:
     """Share of boundaries where the planner chose the true next primitive, and the confusion.
 
-    The true decision at boundary ``j`` is primitive ``j`` (``num_primitives``: done); boundaries
-    a projection never reached count as wrong, choices past the true end are ignored.
+    The true decisions of a start are its true order's primitives, then ``num_primitives``
+    ("done"); default order: every primitive once, in order. Boundaries a projection never
+    reached count as wrong, choices past the true end are ignored.
     """
     n = num_primitives + 1
     confusion = np.zeros((n, n), dtype=np.int64)
     correct = total = 0
-    for chosen in decisions:
-        for j in range(n):
+    for i, chosen in enumerate(decisions):
+        order = tuple(range(num_primitives)) if true_orders is None else true_orders[i]
+        for j, truth in enumerate([*order, num_primitives]):
             total += 1
             if j < len(chosen):
-                confusion[j, chosen[j]] += 1
-                correct += int(chosen[j] == j)
+                confusion[truth, chosen[j]] += 1
+                correct += int(chosen[j] == truth)
     return (correct / total if total else float("nan")), confusion

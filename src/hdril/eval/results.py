@@ -106,7 +106,7 @@ class Projections:
     mean: np.ndarray  # (N, T, F) predicted mean (observed first state copied in)
     std: np.ndarray  # (N, T, F) spread over latent samples (zeros when deterministic)
     primitive: np.ndarray  # (N, T) predicted primitive id per tick, -1 past the predicted end
-    true_primitive: np.ndarray  # (T,)
+    true_primitive: np.ndarray  # (N, T) each demo's primitive per tick, -1 past its end
     feature_names: tuple[str, ...]
     primitive_names: tuple[str, ...]
 
@@ -122,16 +122,17 @@ class Projections:
                 f"no feature {name!r}; the projections have {list(self.feature_names)}"
             ) from None
 
-    def boundaries(self) -> list[tuple[int, int, str]]:
-        """``(start, end, name)`` of each run of equal ``true_primitive`` ticks."""
+    def boundaries(self, demo: int = 0) -> list[tuple[int, int, str]]:
+        """``(start, end, name)`` of each run of equal ``true_primitive`` ticks of ``demo``."""
         out: list[tuple[int, int, str]] = []
         start = 0
-        tp = self.true_primitive
+        tp = self.true_primitive[demo]
         for t in range(1, len(tp) + 1):
             if t == len(tp) or tp[t] != tp[start]:
                 p = int(tp[start])
-                name = self.primitive_names[p] if 0 <= p < len(self.primitive_names) else str(p)
-                out.append((start, t, name))
+                if p >= 0:  # not a shorter order's padding
+                    name = self.primitive_names[p] if p < len(self.primitive_names) else str(p)
+                    out.append((start, t, name))
                 start = t
         return out
 
@@ -328,10 +329,13 @@ def load_projections(path: str | Path) -> Projections:
         ("std", (n, t, f)),
         ("index", (n,)),
         ("primitive", (n, t)),
-        ("true_primitive", (t,)),
+        ("true_primitive", (n, t)),
         ("feature_names", (f,)),
     ):
-        if arrays[key].shape != want:
+        found = arrays[key].shape
+        if key == "true_primitive" and found == (t,):  # written before orders varied per demo
+            found = want
+        if found != want:
             raise HdrilError(f"{path}: '{key}' has shape {arrays[key].shape}, expected {want}")
     if arrays["primitive_names"].ndim != 1:
         raise HdrilError(f"{path}: 'primitive_names' must be 1-D")
@@ -341,7 +345,7 @@ def load_projections(path: str | Path) -> Projections:
         mean=mean.astype(np.float32),
         std=std.astype(np.float32),
         primitive=arrays["primitive"].astype(np.int64),
-        true_primitive=arrays["true_primitive"].astype(np.int64),
+        true_primitive=np.broadcast_to(arrays["true_primitive"].astype(np.int64), (n, t)).copy(),
         feature_names=tuple(str(v) for v in arrays["feature_names"]),
         primitive_names=tuple(str(v) for v in arrays["primitive_names"]),
     )

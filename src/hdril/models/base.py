@@ -31,6 +31,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from hdril.errors import HdrilError
+from hdril.models.chain import by_sequence
 from hdril.models.decoder import RecurrentDecoder
 from hdril.models.encoder import RecurrentEncoder
 from hdril.models.fc import Activation, FcInit
@@ -285,7 +286,9 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
         kernel, dtype = self._kernel()
         return net(observed, target, steps, kernel=kernel, dtype=dtype, **kw)
 
-    def window_loss(self, net: DynamicsNet, window: Tensor, sample: bool) -> dict[str, Tensor]:
+    def window_loss(
+        self, net: DynamicsNet, window: Tensor, sample: bool, weight: Tensor | None = None
+    ) -> dict[str, Tensor]:
         """Objective on one normalised window (B, k + m, F): k observed, m to predict."""
         k = self.spec.observed
         observed, target = window[:, :k], window[:, k:]
@@ -293,21 +296,40 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
         out = self.run_net(
             net, observed, target, target.shape[1], teacher_forcing=teacher_forcing, sample=sample
         )
-        return self.loss_of(out, window)
+        return self.loss_of(out, window, weight)
 
-    def loss_of(self, out: NetOutput, window: Tensor) -> dict[str, Tensor]:
-        """Reconstruction, KL and encoder-step terms of ``out`` against its ``window``, float32."""
+    def loss_of(
+        self, out: NetOutput, window: Tensor, weight: Tensor | None = None
+    ) -> dict[str, Tensor]:
+        """Reconstruction, KL and encoder-step terms of ``out`` against its ``window``, float32.
+
+        ``weight`` (B, L), 1 on the window ticks that count and 0 elsewhere, leaves out what a
+        demo did not run: a shorter order's padding, or a primitive the demo's order skips (a
+        sample without any counted tick also leaves its KL term out). None: everything counts.
+        """
         hp = self.hparams
-        target = window[:, self.spec.observed :]
-        recon = F.mse_loss(out.pred.float(), target)
-        if out.next_states.shape[1]:
-            step = F.mse_loss(out.next_states.float(), window[:, 1 : 1 + out.next_states.shape[1]])
+        k = self.spec.observed
+        target = window[:, k:]
+        n = out.next_states.shape[1]
+        if weight is None:
+            recon = F.mse_loss(out.pred.float(), target)
+            step = F.mse_loss(out.next_states.float(), window[:, 1 : 1 + n]) if n else None
+            kl = out.kl
         else:
+            recon = masked_mse(out.pred.float(), target, weight[:, k:])
+            step = masked_mse(out.next_states.float(), window[:, 1 : 1 + n], weight[:, 1 : 1 + n])
+            step = step if n else None
+            assert out.kl_each is not None, "a weighted loss needs the per-sample KL"
+            rows = weight.amax(dim=1)
+            kl = (out.kl_each * rows).sum() / rows.sum().clamp_min(1.0)
+        if step is None:
             step = recon.new_zeros(())
-        loss = recon + hp.kl_weight * out.kl + hp.encoder_step_weight * step
-        return {"loss": loss, "recon": recon, "kl": out.kl, "encoder_step": step}
+        loss = recon + hp.kl_weight * kl + hp.encoder_step_weight * step
+        return {"loss": loss, "recon": recon, "kl": kl, "encoder_step": step}
 
-    def batched_window_losses(self, windows: list[Tensor], sample: bool) -> list[dict[str, Tensor]]:
+    def batched_window_losses(
+        self, windows: list[Tensor], sample: bool, weights: list[Tensor | None] | None = None
+    ) -> list[dict[str, Tensor]]:
         """``window_loss`` of every sub-model, their decoders run as one batched computation.
 
         Each sub-model's encoder and latent run as in ``window_loss`` (in the same order, so
@@ -331,10 +353,13 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
         decoders = [net.decoder for net in self.nets]
         z = torch.stack([lat.z for _, lat in encoded])
         pred = RecurrentDecoder.fused(decoders, z, longest, dtype)  # type: ignore[arg-type]
+        weights = weights or [None] * len(windows)
         parts = []
-        for net, window, (enc, lat), decoded in zip(self.nets, windows, encoded, pred.unbind(0)):
+        for net, window, weight, (enc, lat), decoded in zip(
+            self.nets, windows, weights, encoded, pred.unbind(0)
+        ):
             out = net.finish(decoded[:, : window.shape[1] - k], window[:, :k], enc, lat)
-            parts.append(self.loss_of(out, window))
+            parts.append(self.loss_of(out, window, weight))
         return parts
 
     def batches_sub_models(self) -> bool:
@@ -356,24 +381,45 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
             )
         return [self.normalize(w) for w in batch["windows"]]
 
+    def weights_of(self, batch: dict[str, Any], windows: list[Tensor]) -> list[Tensor | None]:
+        """Per window, which of its ticks count (``loss_of``); None for data of one order,
+        where every tick of every window does."""
+        if self.spec.fixed_sequence:
+            return [None] * len(windows)
+        if not self.per_primitive:
+            return [batch["valid"].to(windows[0].dtype)]
+        mask = batch["window_mask"].to(windows[0].dtype)  # (B, P): the demo runs primitive p
+        return [mask[:, p : p + 1].expand(-1, w.shape[1]) for p, w in enumerate(windows)]
+
     def objective(self, batch: dict[str, Any], sample: bool) -> dict[str, Tensor]:
         windows = self.windows_of(batch)
+        weights = self.weights_of(batch, windows)
         if self.batches_sub_models():
-            parts = self.batched_window_losses(windows, sample)
+            parts = self.batched_window_losses(windows, sample, weights)
         else:
-            parts = [self.window_loss(net, w, sample) for net, w in zip(self.nets, windows)]
-        out = {key: torch.stack([p[key] for p in parts]).mean() for key in parts[0]}
+            parts = [
+                self.window_loss(net, w, sample, weight)
+                for net, w, weight in zip(self.nets, windows, weights)
+            ]
+        if weights[0] is None:
+            out = {key: torch.stack([p[key] for p in parts]).mean() for key in parts[0]}
+        else:  # the mean over the sub-models some demo of the batch ran
+            present = torch.stack([w.amax() for w in weights])  # type: ignore[union-attr]
+            share = present / present.sum().clamp_min(1.0)
+            out = {key: (torch.stack([p[key] for p in parts]) * share).sum() for key in parts[0]}
         if self.per_primitive:
             for name, part in zip(self.spec.primitive_names, parts):
                 out[f"loss/{name}"] = part["loss"]
         return out
 
     # -- prediction ------------------------------------------------------------------------
-    def rollout(self, observed: Tensor) -> Tensor:
+    def rollout(self, observed: Tensor, sequence: Tensor | None = None) -> Tensor:
         """Free-running prediction of the rest of the demo from raw ``observed`` (B, k, F).
 
-        Returns raw states (B, T - k, F). Multi models chain their sub-models: each is seeded by
-        the last ``observed`` states before its primitive, predicted ones where those exist.
+        Returns raw states (B, T - k, F). Multi models chain their sub-models along each
+        demo's primitive order ``sequence`` (B,) (default: the first declared order): each is
+        seeded by the last ``observed`` states before its primitive, predicted ones where those
+        exist; a shorter order's prediction is padded by holding its last state.
         """
         k = self.spec.observed
         if observed.shape[1] != k:
@@ -386,12 +432,18 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
                 self.nets[0], trajectory, None, steps, teacher_forcing=False, sample=sample
             ).pred
             return self.denormalize(pred)
-        for net, (start, end) in zip(self.nets, self.spec.primitive_bounds()):
-            seed = trajectory[:, :k] if start == 0 else trajectory[:, start - k : start]
-            steps = end - max(start, k)
-            pred = self.run_net(net, seed, None, steps, teacher_forcing=False, sample=sample).pred
-            trajectory = torch.cat([trajectory, pred], dim=1)
-        return self.denormalize(trajectory[:, k:])
+
+        def chain(seed: Tensor, bounds: list[tuple[int, int, int]]) -> Tensor:
+            for p, start, end in bounds:
+                window = seed[:, :k] if start == 0 else seed[:, start - k : start]
+                steps = end - max(start, k)
+                pred = self.run_net(
+                    self.nets[p], window, None, steps, teacher_forcing=False, sample=sample
+                ).pred
+                seed = torch.cat([seed, pred.to(seed.dtype)], dim=1)
+            return seed
+
+        return self.denormalize(by_sequence(self.spec, trajectory, sequence, chain)[:, k:])
 
     # -- Lightning hooks -------------------------------------------------------------------
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> Tensor:
@@ -435,3 +487,9 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
             )
             return {"optimizer": optimizer, "lr_scheduler": cosine}
         return optimizer
+
+
+def masked_mse(pred: Tensor, target: Tensor, weight: Tensor) -> Tensor:
+    """Mean squared error over the ticks ``weight`` (B, L) counts, every feature alike."""
+    counted = weight.sum() * pred.shape[-1]
+    return ((pred - target).square() * weight.unsqueeze(-1)).sum() / counted.clamp_min(1.0)

@@ -38,6 +38,7 @@ from torch import Tensor, nn
 from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.models import catalog
+from hdril.models.chain import Bounds, by_sequence
 from hdril.models.loading import CheckpointClassMixin
 from hdril.models.metrics import tick_error_cm
 from hdril.models.trajectory_metrics import TrajectoryMetrics, error_metrics
@@ -302,7 +303,7 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
         k = self.spec.observed
         if not self.per_primitive:
             return [self.spec.num_ticks - k]
-        return [end - max(start, k) for start, end in self.spec.primitive_bounds()]
+        return [self.spec.window_length(p) - k for p in range(self.spec.num_primitives)]
 
     # -- normalisation ---------------------------------------------------------------------
     def normalize(self, states: Tensor) -> Tensor:
@@ -312,12 +313,31 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
         return states * self.norm_std + self.norm_mean
 
     # -- fitting -----------------------------------------------------------------------------
-    def split_windows(self, states: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(seed, target) arrays of every net's window, from normalised demos (n, T, F)."""
+    def split_windows(
+        self, states: np.ndarray, sequence: np.ndarray
+    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """(seed, target, rows) of every net's window, from normalised demos (n, T, F) that run
+        orders ``sequence`` (n,): the whole demo, or each primitive's window wherever each
+        demo's order puts it (only the demos that run it: ``rows`` says which)."""
         k = self.spec.observed
         if not self.per_primitive:
-            return [(states[:, :k], states[:, k:])]
-        return [(states[:, a : a + k], states[:, a + k : b]) for a, b in self.spec.window_bounds()]
+            return [(states[:, :k], states[:, k:], np.arange(len(states)))]
+        out = []
+        for p in range(self.spec.num_primitives):
+            length = self.spec.window_length(p)
+            rows, windows = [], []
+            for s in range(self.spec.num_sequences):
+                start = {q: a for q, a, _ in self.spec.sequence_windows(s)}.get(p)
+                if start is None:
+                    continue
+                (these,) = np.nonzero(sequence == s)
+                rows.append(these)
+                windows.append(states[these, start : start + length])
+            row = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+            window = np.concatenate(windows) if windows else np.zeros((0, length, states.shape[2]))
+            order = np.argsort(row, kind="stable")  # demo order, whatever the orders' order
+            out.append((window[order][:, :k], window[order][:, k:], row[order]))
+        return out
 
     def error_cm(self, pred: np.ndarray, target: np.ndarray) -> float:
         """Mean gripper-position error (cm) between normalised predictions and targets."""
@@ -325,9 +345,15 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
         return float(tick_error_cm(p, t, self.position_indices).mean())
 
     def fit_arrays(
-        self, train: np.ndarray, val: np.ndarray, train_index: np.ndarray | None = None
+        self,
+        train: np.ndarray,
+        val: np.ndarray,
+        train_index: np.ndarray | None = None,
+        train_sequence: np.ndarray | None = None,
+        val_sequence: np.ndarray | None = None,
     ) -> None:
-        """Fit every window from raw training and validation demos (n, T, F), in metres."""
+        """Fit every window from raw training and validation demos (n, T, F), in metres, that
+        run primitive orders ``train_sequence`` / ``val_sequence`` (default: the first)."""
         t, f = self.spec.num_ticks, self.spec.num_features
         for name, states in (("training", train), ("validation", val)):
             if states.ndim != 3 or states.shape[1:] != (t, f):
@@ -341,10 +367,31 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
         def normalised(states: np.ndarray) -> np.ndarray:
             return self.normalize(torch.as_tensor(states, dtype=torch.float32)).double().numpy()
 
-        windows = self.split_windows(normalised(train))
-        val_windows = self.split_windows(normalised(val))
-        for net, (seeds, targets), (vs, vt) in zip(self.nets, windows, val_windows):
-            net.fit(WindowFit(seeds, targets, vs, vt, self.error_cm, index))
+        sequences = []
+        for name, states, sequence in (
+            ("training", train, train_sequence),
+            ("validation", val, val_sequence),
+        ):
+            sequence = np.zeros(len(states), np.int64) if sequence is None else np.asarray(sequence)
+            if sequence.shape != (len(states),):
+                raise HdrilError(f"{name}: one primitive order per demo, got {sequence.shape}")
+            if ((sequence < 0) | (sequence >= self.spec.num_sequences)).any():
+                raise HdrilError(
+                    f"{name}: primitive orders outside the {self.spec.num_sequences} declared"
+                )
+            sequences.append(sequence)
+        windows = self.split_windows(normalised(train), sequences[0])
+        val_windows = self.split_windows(normalised(val), sequences[1])
+        names = self.spec.primitive_names if self.per_primitive else ("the demo",)
+        for net, name, (seeds, targets, rows), (vs, vt, _) in zip(
+            self.nets, names, windows, val_windows
+        ):
+            if not len(rows):
+                raise HdrilError(f"no training demo runs {name}: nothing to fit its window on")
+            try:
+                net.fit(WindowFit(seeds, targets, vs, vt, self.error_cm, index[rows]))
+            except HdrilError as exc:
+                raise HdrilError(f"{exc} (fitting {name})") from None
 
     def fit_report(self) -> dict[str, Any]:
         """What the fit chose (ridge: the grid, validation errors and lambda per window)."""
@@ -356,14 +403,14 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
         datamodule = getattr(self.trainer, "datamodule", None)
         if datamodule is None:
             raise HdrilError(f"{type(self).__name__}: fitting needs a DataModule")
-        train, index = _collect(datamodule.train_dataloader())
-        val, _ = _collect(datamodule.val_dataloader())
+        train, index, sequence = _collect(datamodule.train_dataloader())
+        val, _, val_sequence = _collect(datamodule.val_dataloader())
         if val is None:
             val = np.zeros((0, self.spec.num_ticks, self.spec.num_features))
         if train is None:
             raise HdrilError(f"{type(self).__name__}: the training loader gave no demos")
         order = np.argsort(index)  # the same fit whatever order the loader shuffled them in
-        self.fit_arrays(train[order], val, index[order])
+        self.fit_arrays(train[order], val, index[order], sequence[order], val_sequence)
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> None:
         # One optimiser step that changes nothing: Lightning then counts the fit as a step, so
@@ -383,35 +430,46 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
         return net(observed, target, steps)
 
     @torch.no_grad()
-    def rollout(self, observed: Tensor) -> Tensor:
+    def rollout(self, observed: Tensor, sequence: Tensor | None = None) -> Tensor:
         """Prediction of the rest of the demo from raw ``observed`` (B, k, F), raw states out.
 
-        Multi versions chain their windows: each is seeded by the last ``observed`` states
-        before its primitive, predicted ones where those exist.
+        Multi versions chain their windows along each demo's primitive order ``sequence`` (B,)
+        (default: the first declared): each is seeded by the last ``observed`` states before
+        its primitive, predicted ones where those exist.
         """
         k = self.spec.observed
         if observed.shape[1] != k:
             raise HdrilError(f"rollout needs {k} observed states, got {observed.shape[1]}")
         trajectory = self.normalize(observed)
-        for net, (start, _) in zip(self.nets, self.spec.primitive_bounds()):
-            seed = trajectory[:, :k] if start == 0 else trajectory[:, start - k : start]
-            pred = net(seed).pred
-            trajectory = torch.cat([trajectory, pred], dim=1)
-        return self.denormalize(trajectory[:, k:])
+        if not self.per_primitive:
+            return self.denormalize(self.nets[0](trajectory).pred)
+
+        def chain(seed: Tensor, bounds: Bounds) -> Tensor:
+            for p, start, _ in bounds:
+                window = seed[:, :k] if start == 0 else seed[:, start - k : start]
+                seed = torch.cat([seed, self.nets[p](window).pred], dim=1)
+            return seed
+
+        return self.denormalize(by_sequence(self.spec, trajectory, sequence, chain)[:, k:])
 
     def _evaluate(self, batch: dict[str, Any], stage: str) -> None:
         self.update_rollout_errors(batch, stage)
 
 
-def _collect(loader: Any) -> tuple[np.ndarray | None, np.ndarray]:
-    """Every demo's raw states (n, T, F) and index from a DataLoader (None when it is empty)."""
-    states, index = [], []
+def _collect(loader: Any) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
+    """Every demo's raw states (n, T, F), index and primitive order from a DataLoader (states
+    None when it is empty)."""
+    states, index, sequence = [], [], []
     for batch in loader or []:
         states.append(batch["states"].double().numpy())
         index.append(batch["index"].numpy())
+        if "sequence" in batch:
+            sequence.append(batch["sequence"].numpy())
+        else:
+            sequence.append(np.zeros(len(index[-1]), dtype=np.int64))
     if not states:
-        return None, np.zeros(0, dtype=np.int64)
-    return np.concatenate(states), np.concatenate(index)
+        return None, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(states), np.concatenate(index), np.concatenate(sequence)
 
 
 class AverageTrajectory(TrajectoryBaseline):

@@ -22,6 +22,7 @@ class LatentSample:
     mean: Tensor
     std: Tensor
     kl: Tensor  # scalar: KL(q || N(0, I)) summed over latent dims, averaged over the batch
+    kl_each: Tensor | None = None  # (B,) the same per sample, for losses that weight samples
 
 
 class GaussianLatent(nn.Module):
@@ -68,5 +69,5 @@ class GaussianLatent(nn.Module):
             z = mean + std * noise
         else:
             z = mean
-        kl = 0.5 * (mean.square() + var - 1.0 - logvar).sum(dim=-1).mean()
-        return LatentSample(z=z, mean=mean, std=std, kl=kl)
+        kl_each = 0.5 * (mean.square() + var - 1.0 - logvar).sum(dim=-1)
+        return LatentSample(z=z, mean=mean, std=std, kl=kl_each.mean(), kl_each=kl_each)

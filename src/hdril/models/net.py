@@ -29,6 +29,7 @@ class NetOutput:
     kl: Tensor
     mean: Tensor
     std: Tensor
+    kl_each: Tensor | None = None  # (B,) KL per sample
 
 
 class DynamicsNet(nn.Module):
@@ -97,7 +98,7 @@ class DynamicsNet(nn.Module):
         """The decoder's raw output ``pred`` as predicted states (``delta``: offsets added)."""
         if self.output == "delta":
             pred = pred + observed[:, -1:]
-        return NetOutput(pred, enc.next_states, lat.kl, lat.mean, lat.std)
+        return NetOutput(pred, enc.next_states, lat.kl, lat.mean, lat.std, lat.kl_each)
 
     def encoder_inputs(
         self, observed: Tensor, target: Tensor | None, teacher_forcing: bool

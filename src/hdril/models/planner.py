@@ -48,9 +48,18 @@ from hdril.models.spec_module import AdamImpl, SpecModule
 DONE = "done"
 
 
-def boundary_ticks(spec: DataSpec) -> list[int]:
-    """Ticks at which the planner decides: each primitive's first tick, then the demo's end."""
-    return [start for start, _ in spec.primitive_bounds()] + [spec.num_ticks]
+def boundary_ticks(spec: DataSpec, sequence: int = 0) -> list[int]:
+    """Ticks at which the planner decides in a demo of order ``sequence``: each primitive's
+    first tick, then the demo's end."""
+    return [start for _, start, _ in spec.sequence_bounds(sequence)] + [
+        spec.sequence_ticks(sequence)
+    ]
+
+
+def boundary_labels(spec: DataSpec, sequence: int = 0) -> list[int]:
+    """The right decision at each of ``boundary_ticks``: the order's primitives, then "done"
+    (label ``num_primitives``)."""
+    return [*spec.primitive_sequences[sequence], spec.num_primitives]
 
 
 def history_window(trajectory: Tensor, end: int, history: int, observed: int) -> Tensor:
@@ -193,13 +202,23 @@ class Planner(SpecModule):
         return self(window).softmax(dim=-1)
 
     # -- samples ---------------------------------------------------------------------------
-    def boundary_samples(self, states: Tensor) -> tuple[Tensor, Tensor]:
-        """Windows (B * (P + 1), H, F) and labels from whole demos (B, T, F), raw states."""
+    def boundary_samples(
+        self, states: Tensor, sequence: Tensor | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """Windows (S, H, F) and labels from whole demos (B, T, F), raw states, that run the
+        primitive orders ``sequence`` (B,) (default: the first declared): one sample per
+        boundary of each demo's own order (B * (P + 1) samples for data of one order)."""
         normalised = self.normalize(states)
+        if sequence is None:
+            sequence = torch.zeros(states.shape[0], dtype=torch.long)
         windows, labels = [], []
-        for label, tick in enumerate(boundary_ticks(self.spec)):
-            windows.append(history_window(normalised, tick, self.history, self.spec.observed))
-            labels.append(torch.full((states.shape[0],), label, dtype=torch.long))
+        for s in sorted(set(sequence.tolist())):
+            rows = (sequence == s).nonzero().squeeze(1).to(states.device)
+            demos = normalised[rows]
+            ticks, decisions = boundary_ticks(self.spec, s), boundary_labels(self.spec, s)
+            for label, tick in zip(decisions, ticks):
+                windows.append(history_window(demos, tick, self.history, self.spec.observed))
+                labels.append(torch.full((len(rows),), label, dtype=torch.long))
         return torch.cat(windows), torch.cat(labels).to(states.device)
 
     def loss(self, logits: Tensor, labels: Tensor) -> Tensor:
@@ -209,7 +228,7 @@ class Planner(SpecModule):
 
     # -- Lightning hooks -------------------------------------------------------------------
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> Tensor:
-        windows, labels = self.boundary_samples(batch["states"])
+        windows, labels = self.boundary_samples(batch["states"], batch.get("sequence"))
         noise = self.hparams.state_noise
         if noise > 0:
             windows = windows + noise * torch.randn_like(windows)
@@ -222,7 +241,7 @@ class Planner(SpecModule):
         return loss
 
     def _evaluate(self, batch: dict[str, Any], stage: str) -> None:
-        windows, labels = self.boundary_samples(batch["states"])
+        windows, labels = self.boundary_samples(batch["states"], batch.get("sequence"))
         logits = self(windows)
         predicted = logits.argmax(dim=-1)
         size = batch["states"].shape[0]

@@ -45,16 +45,22 @@ class TrajectoryMetrics:
         per-tick gripper errors (cm) to the stage's per-primitive and per-phase accumulators."""
         states = batch["states"]
         k = self.spec.observed
-        pred = self.rollout(states[:, :k])  # type: ignore[attr-defined]
+        pred = self.rollout(states[:, :k], batch.get("sequence"))  # type: ignore[attr-defined]
         target = states[:, k:]
         normalize = self.normalize  # type: ignore[attr-defined]
-        free_mse = F.mse_loss(normalize(pred), normalize(target))
+        primitive, phase = batch["primitive"][:, k:], batch["phase"][:, k:]
+        errors = tick_error_cm(pred, target, self.position_indices)
+        if self.spec.fixed_sequence:
+            free_mse = F.mse_loss(normalize(pred), normalize(target))
+        else:  # only the ticks each demo ran: a shorter order's padding is no prediction
+            valid = primitive >= 0
+            free_mse = F.mse_loss(normalize(pred)[valid], normalize(target)[valid])
+            errors, primitive, phase = errors[valid], primitive[valid], phase[valid]
         self.log(  # type: ignore[attr-defined]
             f"{stage}/free_mse", free_mse, batch_size=states.shape[0], sync_dist=True
         )
-        errors = tick_error_cm(pred, target, self.position_indices)
-        self.metrics[f"{stage}_primitive"].update(errors, batch["primitive"][:, k:])
-        self.metrics[f"{stage}_phase"].update(errors, batch["phase"][:, k:])
+        self.metrics[f"{stage}_primitive"].update(errors, primitive)
+        self.metrics[f"{stage}_phase"].update(errors, phase)
 
     def _log_errors(self, stage: str) -> None:
         for kind, names in (
@@ -64,8 +70,10 @@ class TrajectoryMetrics:
             metric = self.metrics[f"{stage}_{kind}"]
             mean, std = metric.compute()
             prefix = f"{stage}/err_cm" if kind == "primitive" else f"{stage}/err_cm_phase"
-            values = {f"{prefix}/{n}": mean[i].float() for i, n in enumerate(names)}
-            values |= {f"{prefix}_std/{n}": std[i].float() for i, n in enumerate(names)}
+            # a primitive no demo of the stage ran (a skippable one) has no error, not a NaN one
+            seen = [i for i, n in enumerate(names) if float(metric.count[i]) > 0]
+            values = {f"{prefix}/{names[i]}": mean[i].float() for i in seen}
+            values |= {f"{prefix}_std/{names[i]}": std[i].float() for i in seen}
             if kind == "primitive":
                 values[f"{stage}/err_cm/all"] = mean[-1].float()
                 values[f"{stage}/err_cm_std/all"] = std[-1].float()
@@ -87,5 +95,5 @@ class TrajectoryMetrics:
     def predict_step(self, batch: dict[str, Any], batch_idx: int) -> dict[str, Tensor]:
         states = batch["states"]
         k = self.spec.observed
-        pred = self.rollout(states[:, :k])
+        pred = self.rollout(states[:, :k], batch.get("sequence"))
         return {"index": batch["index"], "states": torch.cat([states[:, :k], pred], dim=1)}

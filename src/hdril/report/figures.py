@@ -193,7 +193,7 @@ def trajectory_figure(
     fig = Figure(figsize=(11.0, height))
     axes = fig.subplots(len(rows), 3, squeeze=False, sharex=True)
     t = np.arange(proj.num_ticks)
-    bounds = proj.boundaries()
+    bounds = proj.boundaries(demo)
     ended = np.nonzero(proj.primitive[demo] < 0)[0]
     for r, idx in enumerate(rows):
         for c in range(3):
