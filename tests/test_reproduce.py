@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
+from hdril import run_dirs
 from hdril.cli import main as hdril
 from hdril.errors import HdrilError
 from hdril.models.catalog import BASELINE_ROWS, TABLE_2
@@ -352,3 +353,27 @@ def test_pushes_evaluate_every_row_again_under_the_same_seed(tmp_path: Path) -> 
         Reproduction(ReproduceRequest("table_lift", "small", tmp_path, pushes=1))
     with pytest.raises(HdrilError, match="--pushes must be"):
         Reproduction(ReproduceRequest("table_lift_wide", "small", tmp_path, pushes=-2))
+
+
+def test_several_orders_add_the_nearest_order_rows(tmp_path: Path) -> None:
+    request = ReproduceRequest(
+        "table_lift_turn", "paper", tmp_path, conf_dir=CONF, seeds=(0, 1),
+        variants=("gru_gru", "resint_multi"), baselines=("ridge", "ridge_multi"),
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    assert run.choosers == ("nearest_order",)
+    assert run.fits().count(("nearest_order", 0)) == 1 and run.is_baseline("nearest_order")
+    assert run.fit_args("nearest_order", seed=1)[1] == str(CONF / "table_lift/nearest_order.yaml")
+    units = {d: (args, row, seed) for d, args, row, seed in run.evaluation_units()}
+    chooser = str(run_dirs.checkpoint(run.run_dir("nearest_order")))
+    for directory, row, seed in [
+        ("resint_multi+nearest_order-seed0", "resint_multi+nearest_order", 0),
+        ("resint_multi+nearest_order-seed1", "resint_multi+nearest_order", 1),
+        ("ridge_multi+nearest_order", "ridge_multi+nearest_order", None),
+    ]:
+        args, found_row, found_seed = units[directory]
+        assert (found_row, found_seed) == (row, seed)
+        assert args[args.index("--planner") + 1] == chooser
+    assert not any(d.startswith(("gru_gru+", "ridge+")) for d in units), "single rows: no order"
+    one_order = Reproduction(dataclasses.replace(request, task="table_lift_wide"))
+    assert one_order.choosers == () and "nearest_order" not in dict(one_order.fits())

@@ -48,6 +48,7 @@ from hdril.models.catalog import (
     BASELINE_ROWS,
     EXPERT,
     HDR_IL,
+    NEAREST_ORDER,
     PLANNER,
     TABLE_2,
     entry,
@@ -320,6 +321,7 @@ class Reproduction:
         self.conf_task = task_class(request.task).configs_name()
         self.variants = available_variants(self.conf, self.conf_task, request.variants)
         self.baselines = available_baselines(self.conf, self.conf_task, request.baselines)
+        self.choosers = self.order_choosers()
         self.commands: list[str] = []
         tuning = 0 if request.tune is None else len(self.families())
         self.total_steps = 2 + tuning + len(self.fits()) + len(self.evaluations())
@@ -443,8 +445,19 @@ class Reproduction:
             self.say(f"recipe: {family} from {source / f'{family}.yaml'} (not tuned here)")
 
     # -- training ------------------------------------------------------------------------------
+    def order_choosers(self) -> tuple[str, ...]:
+        """Where the task's expert runs several primitive orders: the planner's closed-form
+        baseline, so every Multi row is evaluated a second time choosing its order by the
+        nearest training start instead of being given the true one (HDR-IL's planner is
+        measured against that rule). None on a task of one order: there is nothing to choose."""
+        if len(task_class(self.request.task).sequences()) < 2 or self.request.baselines == ():
+            return ()
+        configured = (self.conf / self.conf_task / f"{NEAREST_ORDER}.yaml").is_file()
+        return (NEAREST_ORDER,) if configured else ()
+
     def is_baseline(self, name: str) -> bool:
-        return name in self.baselines
+        """Closed-form: fitted once, with the data seed, from its own config only."""
+        return name in self.baselines or name in self.choosers
 
     def fit_args(self, name: str, seed: int | None = None) -> list[str]:
         """``hdril fit`` arguments of model ``name`` trained with ``seed`` (default ``--seed``).
@@ -491,7 +504,7 @@ class Reproduction:
         (seconds each, so they fill the slots the budgets leave)."""
         learned = self._fit_order()
         out = [(name, seed) for seed in self.request.train_seeds for name in learned]
-        return out + [(name, self.request.seed) for name in self.baselines]
+        return out + [(name, self.request.seed) for name in (*self.baselines, *self.choosers)]
 
     def _fit(self, name: str, threads: int, seed: int | None = None) -> None:
         run = self.run_dir(name, seed)
@@ -562,6 +575,21 @@ class Reproduction:
         units += [
             (name, ["--ckpt", best(name), *common(req.seed)], name, None) for name in self.baselines
         ]
+        for chooser in self.choosers:  # every Multi row again, its order chosen, not given
+            plan = ["--planner", best(chooser)]
+            for seed in req.train_seeds:
+                suffix = "" if req.seeds is None else f"-{run_dirs.seed_name(seed)}"
+                multi = [name for name in self.variants if self.family_of(name) == "multi"]
+                units += [
+                    (f"{name}+{chooser}{suffix}",
+                     ["--ckpt", best(name, seed), *plan, *common(seed)], f"{name}+{chooser}", seed)
+                    for name in multi
+                ]  # fmt: skip
+            units += [
+                (f"{name}+{chooser}", ["--ckpt", best(name), *plan, *common(req.seed)],
+                 f"{name}+{chooser}", None)
+                for name in self.baselines if name.endswith("_multi")
+            ]  # fmt: skip
         if req.pushes is not None:
             push = ["--pushes", str(req.pushes)]
             units += [(d + PUSHED, [*a, *push], row + PUSHED, s) for d, a, row, s in units]

@@ -20,3 +20,20 @@ def synthetic_short(tmp_path_factory: pytest.TempPathFactory) -> Path:
         phase_names=("all",),
         demos=4,
     )
+
+
+ORDERS = ((0, 2, 3), (0, 1, 2, 3))  # primitive 1 skipped by half of the demos
+
+
+@pytest.fixture(scope="session")
+def two_orders(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """4 primitives (4, 3, 4, 4 ticks), 8 demos alternating between two orders (12, 15 ticks)."""
+    return write_synthetic(
+        tmp_path_factory.mktemp("orders") / "orders.h5",
+        objects=("table",),
+        primitive_ticks=(4, 3, 4, 4),
+        primitive_phases=(0, 0, 1, 1),
+        phase_names=("reach", "carry"),
+        demos=8,
+        primitive_sequences=ORDERS,
+    )

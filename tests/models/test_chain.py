@@ -19,23 +19,9 @@ from hdril.eval.projection import Projector, planner_accuracy
 from hdril.models import baselines as B
 from hdril.models import variants as V
 from hdril.models.planner import Planner, boundary_labels, boundary_ticks
-from tests.models.synthetic import write_synthetic
+from tests.models.conftest import ORDERS
 
-ORDERS = ((0, 2, 3), (0, 1, 2, 3))
 SMALL = {"hidden_size": 16, "encoder_fc_layers": 2, "decoder_fc_layers": 2}
-
-
-@pytest.fixture(scope="module")
-def two_orders(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return write_synthetic(
-        tmp_path_factory.mktemp("orders") / "orders.h5",
-        objects=("table",),
-        primitive_ticks=(4, 3, 4, 4),
-        primitive_phases=(0, 0, 1, 1),
-        phase_names=("reach", "carry"),
-        demos=8,
-        primitive_sequences=ORDERS,
-    )
 
 
 def _batch(path: Path, windows: str) -> tuple[DemoDataModule, dict]:
@@ -67,15 +53,6 @@ def test_single_model_loss_ignores_the_padding_and_nothing_else(two_orders: Path
     moved = _copy(batch)
     moved["states"][short, 11] += 5.0  # its last real tick
     assert float(model.objective(moved, sample=False)["loss"]) > float(base) + 1e-3
-
-
-def test_single_model_gradients_reach_every_parameter(two_orders: Path) -> None:
-    data, batch = _batch(two_orders, "demo")
-    torch.manual_seed(0)
-    model = V.ResInt(data=data.spec_dict, **SMALL)
-    model.objective(batch, sample=True)["loss"].backward()
-    missing = [n for n, p in model.named_parameters() if p.requires_grad and p.grad is None]
-    assert not missing, missing
 
 
 # -- Multi models ------------------------------------------------------------------------------
@@ -110,10 +87,11 @@ def test_multi_batched_step_equals_the_loop_on_two_orders(two_orders: Path) -> N
         torch.testing.assert_close(batched[key], looped[key], rtol=1e-5, atol=1e-6)
 
 
-def test_multi_gradients_reach_every_sub_model(two_orders: Path) -> None:
-    data, batch = _batch(two_orders, "primitive")
+@pytest.mark.parametrize(("cls", "windows"), [(V.ResInt, "demo"), (V.ResIntMulti, "primitive")])
+def test_gradients_reach_every_parameter_and_sub_model(two_orders: Path, cls, windows) -> None:
+    data, batch = _batch(two_orders, windows)
     torch.manual_seed(0)
-    model = V.ResIntMulti(data=data.spec_dict, **SMALL)
+    model = cls(data=data.spec_dict, **SMALL)
     model.objective(batch, sample=True)["loss"].backward()
     missing = [n for n, p in model.named_parameters() if p.requires_grad and p.grad is None]
     assert not missing, missing

@@ -45,6 +45,7 @@ from hdril.models.base import DynamicsModel
 from hdril.models.baselines import TrajectoryBaseline
 from hdril.models.loading import load_checkpoint
 from hdril.models.metrics import grouped_error, tick_error_cm
+from hdril.models.nearest_order import NearestOrder
 from hdril.models.planner import Planner
 from hdril.run_dirs import run_of
 from hdril.sim.pushes import Push, PushRule, push_rng
@@ -94,20 +95,23 @@ class EvaluationRequest:
 
 # What a dynamics checkpoint may hold: a learned variant, or a closed-form baseline.
 Predictor = DynamicsModel | TrajectoryBaseline
+# What may choose the next primitive: the learned planner or its trivial baseline.
+Chooser = Planner | NearestOrder
 
 
-def default_label(model: Predictor | None, planner: Planner | None) -> str:
+def default_label(model: Predictor | None, planner: Chooser | None) -> str:
     """The catalogue's label of what is evaluated (HDR-IL for its planner + ResInt Multi)."""
     if model is None:
         return catalog.label(catalog.EXPERT)
     variant = catalog.variant_of(model)
     if planner is None:
         return catalog.label(variant)
-    combined = catalog.combined_label((variant, catalog.variant_of(planner)))
-    return combined or f"{catalog.label(variant)} + planner"
+    chooser = catalog.variant_of(planner)
+    combined = catalog.combined_label((variant, chooser))
+    return combined or f"{catalog.label(variant)} + {catalog.label(chooser)}"
 
 
-def _load_models(request: EvaluationRequest) -> tuple[Predictor | None, Planner | None]:
+def _load_models(request: EvaluationRequest) -> tuple[Predictor | None, Chooser | None]:
     model = planner = None
     if request.checkpoint is not None:
         loaded = load_checkpoint(request.checkpoint)
@@ -119,7 +123,7 @@ def _load_models(request: EvaluationRequest) -> tuple[Predictor | None, Planner 
         model = loaded
     if request.planner is not None:
         loaded = load_checkpoint(request.planner)
-        if not isinstance(loaded, Planner):
+        if not isinstance(loaded, Planner | NearestOrder):
             raise HdrilError(f"{request.planner}: a {type(loaded).__name__}, not a planner")
         planner = loaded
     return model, planner
@@ -158,7 +162,7 @@ class Projected:
     meta: DatasetMeta
     spec: DataSpec
     model: Predictor | None
-    planner: Planner | None
+    planner: Chooser | None
     index: np.ndarray  # (N,) demo indices of the starts
     demos: np.ndarray  # (N, T, F)
     parameters: np.ndarray  # (N, P)
@@ -423,9 +427,9 @@ def record(
         "errors": errors,
         "errors_by_primitive": by_primitive,
         "success": success,
-        # where the executed primitive order comes from: the planner's choices, or the
-        # start's true order (every other row: the order is given, not predicted)
-        "order_source": "planner" if planner is not None else "true",
+        # where the executed primitive order comes from: what chose it (the planner, or its
+        # baseline), or "true": the start's own order, given rather than predicted
+        "order_source": catalog.variant_of(planner) if planner is not None else "true",
         "primitive_orders": [
             {"order": spec.order_name(s), "starts": int((p.sequence == s).sum())}
             for s in range(spec.num_sequences)

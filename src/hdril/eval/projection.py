@@ -25,6 +25,7 @@ import torch
 from hdril.errors import HdrilError
 from hdril.models.base import DynamicsModel
 from hdril.models.baselines import TrajectoryBaseline
+from hdril.models.nearest_order import NearestOrder
 from hdril.models.planner import Planner
 
 
@@ -61,8 +62,8 @@ class Projector:
     Args:
         dynamics: a trained dynamics model (single or Multi), or a closed-form baseline
             (``hdril.models.baselines``), which offers the same ``nets[p](seed, ...)`` call.
-        planner: a trained planner; only with a Multi model (single models predict the whole
-            demo at once, there is nothing to choose).
+        planner: a trained planner (or its baseline, ``NearestOrder``); only with a Multi model
+            (single models predict the whole demo at once, there is nothing to choose).
         samples: latent samples per segment; 1 uses the latent mean (deterministic).
         seed: seed of the sampling noise (a ``torch.Generator``; no global RNG is touched).
         max_segments: guard against a planner that never says "done" (default 2 x primitives).
@@ -71,7 +72,7 @@ class Projector:
     def __init__(
         self,
         dynamics: DynamicsModel | TrajectoryBaseline,
-        planner: Planner | None = None,
+        planner: Planner | NearestOrder | None = None,
         samples: int = 1,
         seed: int = 0,
         max_segments: int | None = None,

@@ -132,7 +132,7 @@ class WindowPredictor(nn.Module):
         self.steps = steps
         self.features = features
         self.register_buffer("fitted", torch.zeros((), dtype=torch.bool))
-        self.register_load_state_dict_pre_hook(_resize_buffers)
+        self.register_load_state_dict_pre_hook(resize_fitted_buffers)
 
     def fit(self, data: WindowFit) -> None:
         """Fit from one window's normalised training (and validation) seeds and targets."""
@@ -172,7 +172,11 @@ class WindowPredictor(nn.Module):
         return {}
 
 
-def _resize_buffers(module: nn.Module, state_dict: dict[str, Tensor], prefix: str, *_: Any) -> None:
+def resize_fitted_buffers(
+    module: nn.Module, state_dict: dict[str, Tensor], prefix: str, *_: Any
+) -> None:
+    """Load-state-dict pre-hook: a fit's buffers take the stored shapes (they depend on the
+    data) before the stored values are copied in."""
     for name in list(module._buffers):
         stored = state_dict.get(prefix + name)
         if stored is not None and module._buffers[name] is not None:
@@ -257,6 +261,19 @@ class RidgeWindow(WindowPredictor):
 
 
 # -- the LightningModules ------------------------------------------------------------------------
+def prepare_closed_form(module: L.LightningModule, spec: DataSpec) -> None:
+    """What a closed-form fit's LightningModule needs: no optimisation, one parameter that never
+    changes (for the single optimiser step that makes Lightning checkpoint the fit), and the
+    data's normalisation as buffers (saved in the checkpoint)."""
+    module.automatic_optimization = False
+    module.step_marker = nn.Parameter(torch.zeros(0), requires_grad=False)
+    f = spec.num_features
+    mean = torch.zeros(f) if spec.norm_mean is None else torch.tensor(spec.norm_mean)
+    std = torch.ones(f) if spec.norm_std is None else torch.tensor(spec.norm_std)
+    module.register_buffer("norm_mean", mean.float())
+    module.register_buffer("norm_std", std.float())
+
+
 class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningModule):
     """Base of the closed-form baselines. Not a variant itself: configs pick a subclass.
 
@@ -284,13 +301,8 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
                 f": set data.windows: {want} (got {self.spec.windows!r})"
             )
         self.save_hyperparameters()
-        self.automatic_optimization = False  # nothing to optimise: the fit is closed-form
-        self.step_marker = nn.Parameter(torch.zeros(0), requires_grad=False)
+        prepare_closed_form(self, self.spec)
         f = self.spec.num_features
-        mean = torch.zeros(f) if self.spec.norm_mean is None else torch.tensor(self.spec.norm_mean)
-        std = torch.ones(f) if self.spec.norm_std is None else torch.tensor(self.spec.norm_std)
-        self.register_buffer("norm_mean", mean.float())
-        self.register_buffer("norm_std", std.float())
         self.position_indices = self.spec.position_indices()
         self.nets = nn.ModuleList([self.build_window(m, f) for m in self.window_steps()])
         self.metrics = error_metrics(self.spec)

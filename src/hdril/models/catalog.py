@@ -57,6 +57,8 @@ CATALOG: tuple[Entry, ...] = (
     Entry("average_multi", "Average Multi", "baseline", f"{_B}.AverageTrajectoryMulti"),
     Entry("nearest_multi", "Nearest Multi", "baseline", f"{_B}.NearestDemoMulti"),
     Entry("ridge_multi", "Ridge Multi", "baseline", f"{_B}.RidgeTrajectoryMulti"),
+    # The planner's: the nearest training start's primitive order (hdril.models.nearest_order).
+    Entry("nearest_order", "nearest order", "planner", "hdril.models.nearest_order.NearestOrder"),
     # Policies trained with another framework's own code and run in hdril's gymnasium env.
     Entry("bc_rnn", "BC-RNN (robomimic)", "peer"),
     Entry("expert", "expert", "reference"),
@@ -64,6 +66,7 @@ CATALOG: tuple[Entry, ...] = (
 
 _BY_NAME = {entry.name: entry for entry in CATALOG}
 PLANNER = "planner"
+NEAREST_ORDER = "nearest_order"
 EXPERT = "expert"
 HDR_IL = "hdr_il"
 # The whole-demo baselines, what ``hdril reproduce`` adds to every comparison by default.
