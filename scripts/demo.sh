@@ -4,7 +4,8 @@
 # train the planner, HDR-IL's ResInt Multi and GRU-GRU briefly, fit the closed-form baselines
 # (average trajectory, nearest demo, ridge regression: seconds), execute every projection in the
 # simulator from the held-out starts, print the comparison table (errors in cm, success),
-# write the HTML dashboard, then drive the table-lift gymnasium environment with a random and the
+# run a task whose primitive order depends on the start (closed-form rows, seconds), write the
+# HTML dashboard, then drive the table-lift gymnasium environment with a random and the
 # scripted policy and export the held-out file for robomimic and LeRobot.
 set -euo pipefail
 HDRIL=${HDRIL:-.venv/bin/hdril}
@@ -43,6 +44,26 @@ echo "== 4. train the planner, ResInt Multi (HDR-IL) and GRU-GRU, fit the baseli
 "$HDRIL" test -c conf/table_lift/resint_multi.yaml -c conf/scale/demo.yaml \
     --data.train_path "$DATA/train.h5" --data.test_path "$DATA/test.h5" \
     --run_root "$DEMO_DIR/reproduce/runs" --ckpt_path best
+
+echo "== 4b. a primitive order that depends on the start: turn-first table lift"
+# The expert turns a far-turned table before moving it; Ridge Multi runs the order the nearest
+# training start ran (nearest_order, the planner's closed-form baseline), open loop and
+# re-planned. Seconds: closed-form fits, a few held-out starts.
+TURN="$DEMO_DIR/data/table_lift_turn"
+"$HDRIL" generate --task table_lift_turn --split train --demos 60 --workers "$WORKERS" --seed 0 \
+    --out "$TURN/train.h5"
+"$HDRIL" generate --task table_lift_turn --split test --demos 6 --workers "$WORKERS" --seed 0 \
+    --out "$TURN/test.h5"
+"$HDRIL" dataset info "$TURN/train.h5"
+for name in ridge_multi nearest_order; do
+    "$HDRIL" fit -c "conf/table_lift/$name.yaml" --data.train_path "$TURN/train.h5" \
+        --data.test_path "$TURN/test.h5" --run_root "$DEMO_DIR/turn/runs"
+done
+TURN_RUNS="$DEMO_DIR/turn/runs/table_lift_turn"
+"$HDRIL" evaluate --task table_lift_turn --test "$TURN/test.h5" --workers "$WORKERS" \
+    --ckpt "$TURN_RUNS/ridge_multi/seed0/checkpoints/best.ckpt" \
+    --planner "$TURN_RUNS/nearest_order/seed0/checkpoints/best.ckpt" \
+    --samples 1 --overwrite --out "$DEMO_DIR/turn/eval"
 
 echo "== 5. the dashboard comparing the variants (self-contained HTML, opens from disk)"
 "$HDRIL" report "$DEMO_DIR/reproduce" --out "$DEMO_DIR/report"
