@@ -16,7 +16,8 @@ from hdril.training import main
 
 ROOT = Path(__file__).resolve().parents[1]
 OVERLAYS = ("trainer", "scale", "logger")  # partial configs laid over a variant's
-BASELINES = ("average", "nearest", "ridge")  # closed-form, tested in test_baselines.py
+# closed-form, tested in tests/models/test_baselines.py and test_nearest_order.py
+BASELINES = ("average", "nearest", "ridge", "nearest_order")
 CONFIGS = sorted(
     p
     for p in (ROOT / "conf").glob("*/*.yaml")
