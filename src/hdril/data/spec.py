@@ -196,9 +196,6 @@ class DataSpec:
         first = any(s[0] == primitive for s in self.primitive_sequences)
         return self.primitive_ticks[primitive] + (0 if first else self.observed)
 
-    def runs(self, sequence: int, primitive: int) -> bool:
-        return primitive in self.primitive_sequences[sequence]
-
     def tick_primitives(self, sequence: int) -> np.ndarray:
         """(T,) primitive id per tick of a demo that runs order ``sequence``, PAD past its end."""
         ticks = order_tick_ids(self.primitive_sequences[sequence], self.primitive_ticks)
@@ -214,11 +211,6 @@ class DataSpec:
 
     def order_name(self, sequence: int) -> str:
         return order_name(self.primitive_sequences[sequence], self.primitive_names)
-
-    def sequence_of(self, order: Sequence[int]) -> int | None:
-        """Which declared order ``order`` (primitive ids) is, or None."""
-        order = tuple(int(p) for p in order)
-        return self.primitive_sequences.index(order) if order in self.primitive_sequences else None
 
     # -- the one-order layout (every primitive once, in order) -----------------------------
     def primitive_bounds(self) -> list[tuple[int, int]]:
