@@ -13,6 +13,8 @@ from itertools import pairwise
 
 import numpy as np
 
+PAD = -1  # primitive and phase id of the ticks past a shorter demo's end
+
 
 def order_ids(
     primitive_names: Sequence[str], orders: Sequence[Sequence[str]]
@@ -50,6 +52,20 @@ def order_tick_ids(order: Sequence[int], primitive_ticks: Sequence[int]) -> np.n
     """Primitive id of every tick of a demo that runs ``order`` (its own length)."""
     lengths = [int(primitive_ticks[p]) for p in order]
     return np.repeat(np.asarray(order, dtype=np.int64), lengths)
+
+
+def padded_tick_ids(order: Sequence[int], primitive_ticks: Sequence[int], ticks: int) -> np.ndarray:
+    """(ticks,) primitive id of every tick of a demo that runs ``order``, PAD past its end."""
+    ids = order_tick_ids(order, primitive_ticks)
+    padded = np.full(ticks, PAD, dtype=np.int64)
+    padded[: ids.size] = ids
+    return padded
+
+
+def tick_phase_ids(primitive_ids: np.ndarray, primitive_phases: Sequence[int]) -> np.ndarray:
+    """The phase id of every tick's primitive; PAD ticks stay PAD."""
+    phases = np.asarray(primitive_phases, dtype=np.int64)[np.maximum(primitive_ids, 0)]
+    return np.where(primitive_ids == PAD, PAD, phases)
 
 
 def order_name(order: Sequence[int], primitive_names: Sequence[str]) -> str:

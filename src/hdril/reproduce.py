@@ -438,11 +438,10 @@ class Reproduction:
                 f"(expected {', '.join(f'{f}.yaml' for f in missing)}, as a run's tuned/ holds)"
             )
         for family in self.families():
-            target = self.tuned_config(family)
+            recipe, target = source / f"{family}.yaml", self.tuned_config(family)
             target.parent.mkdir(parents=True, exist_ok=True)
-            text = (source / f"{family}.yaml").read_text()
-            target.write_text(f"# Reused by --recipes from {source / f'{family}.yaml'}\n{text}")
-            self.say(f"recipe: {family} from {source / f'{family}.yaml'} (not tuned here)")
+            target.write_text(f"# Reused by --recipes from {recipe}\n{recipe.read_text()}")
+            self.say(f"recipe: {family} from {recipe} (not tuned here)")
 
     # -- training ------------------------------------------------------------------------------
     def order_choosers(self) -> tuple[str, ...]:
@@ -575,11 +574,11 @@ class Reproduction:
         units += [
             (name, ["--ckpt", best(name), *common(req.seed)], name, None) for name in self.baselines
         ]
+        multi = [name for name in self.variants if self.family_of(name) == "multi"]
         for chooser in self.choosers:  # every Multi row again, its order chosen, not given
             plan = ["--planner", best(chooser)]
             for seed in req.train_seeds:
                 suffix = "" if req.seeds is None else f"-{run_dirs.seed_name(seed)}"
-                multi = [name for name in self.variants if self.family_of(name) == "multi"]
                 units += [
                     (f"{name}+{chooser}{suffix}",
                      ["--ckpt", best(name, seed), *plan, *common(seed)], f"{name}+{chooser}", seed)

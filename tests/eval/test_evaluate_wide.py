@@ -70,7 +70,11 @@ def test_hdr_il_and_the_baselines_on_two_primitive_orders(tmp_path: Path) -> Non
     hdr_il, ridge = outcomes["hdr_il"], outcomes["ridge_multi"]
     assert hdr_il["order_source"] == "planner" and ridge["order_source"] == "true"
     assert [o["starts"] for o in ridge["primitive_orders"]] == [1, 2]
-    assert hdr_il["success"]["replanned"]["trials"] == 3 and hdr_il["planner_accuracy"] >= 0
+    assert hdr_il["success"]["replanned"]["trials"] == 3 and 0 <= hdr_il["planner_accuracy"] <= 1
+    confusion = hdr_il["planner_confusion"]
+    turn_row = confusion["matrix"][confusion["labels"].index("turn")]
+    assert sum(turn_row) <= 2, "only the 2 turned starts have a true 'turn' boundary"
+    assert sum(confusion["matrix"][0]) == 3, "every start's first decision is scored as grasp"
     for rollout in ridge["rollouts"]:  # without a planner the true order is what runs
         assert rollout["sequence"] == rollout["true_sequence"]
         assert rollout["replanned_sequence"] == rollout["true_sequence"]

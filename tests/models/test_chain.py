@@ -15,6 +15,7 @@ import torch
 
 from hdril.data.datamodule import DemoDataModule
 from hdril.data.reader import DemoDataset
+from hdril.errors import HdrilError
 from hdril.eval.projection import Projector, planner_accuracy
 from hdril.models import baselines as B
 from hdril.models import variants as V
@@ -164,9 +165,9 @@ def test_a_primitive_no_training_demo_runs_is_named(two_orders: Path) -> None:
     raw = DemoDataset(two_orders).load()
     ridge = B.RidgeTrajectoryMulti(data=data.spec_dict, lambdas=[1.0])
     only_short = raw.sequence == 0
-    with pytest.raises(Exception, match="no training demo runs prim1"):
+    with pytest.raises(HdrilError, match="no training demo runs prim1"):
         ridge.fit_arrays(raw.states[only_short], raw.states[:0], None, raw.sequence[only_short])
-    with pytest.raises(Exception, match="orders outside the 2 declared"):
+    with pytest.raises(HdrilError, match="orders outside the 2 declared"):
         ridge.fit_arrays(raw.states, raw.states[:0], None, raw.sequence + 1)
 
 
@@ -185,5 +186,5 @@ def test_projection_runs_the_true_order_without_a_planner(two_orders: Path) -> N
     assert out.sequence == [0, 2, 3] and out.executed.shape == (12, 21)
     np.testing.assert_array_equal(out.executed_primitive, data.spec.tick_primitives(0)[:12])
     np.testing.assert_array_equal(out.mean[12:], np.repeat(out.mean[11:12], 3, axis=0))
-    with pytest.raises(Exception, match="order 2 is not one of the 2"):
+    with pytest.raises(HdrilError, match="order 2 is not one of the 2"):
         single.project(start, sequence=2)

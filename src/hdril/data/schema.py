@@ -26,12 +26,11 @@ from typing import Any
 import numpy as np
 
 import hdril
-from hdril.orders import order_name, order_tick_ids
+from hdril.orders import PAD, order_name, padded_tick_ids, tick_phase_ids
 
 FORMAT_NAME = "hdril-demos"
 FORMAT_VERSION = 2
 READABLE_VERSIONS = (1, 2)
-PAD = -1  # primitive and phase id of the ticks past a shorter demo's end
 
 
 @dataclass(frozen=True)
@@ -108,10 +107,8 @@ class DatasetMeta:
 
     def tick_primitives(self, sequence: int) -> np.ndarray:
         """(T,) primitive id per tick of a demo that ran order ``sequence``, padded with PAD."""
-        ticks = order_tick_ids(self.primitive_sequences[sequence], self.primitive_ticks)
-        padded = np.full(self.num_ticks, PAD, dtype=np.int64)
-        padded[: ticks.size] = ticks
-        return padded
+        order = self.primitive_sequences[sequence]
+        return padded_tick_ids(order, self.primitive_ticks, self.num_ticks)
 
     def order_names(self) -> list[str]:
         """Each declared order, written out: "grasp > move > ..."."""
@@ -119,9 +116,7 @@ class DatasetMeta:
 
     def tick_phases(self, sequence: int) -> np.ndarray:
         """(T,) phase id per tick of order ``sequence``, padded with PAD."""
-        primitive = self.tick_primitives(sequence)
-        phases = np.asarray(self.primitive_phases, dtype=np.int64)[np.maximum(primitive, 0)]
-        return np.where(primitive == PAD, PAD, phases)
+        return tick_phase_ids(self.tick_primitives(sequence), self.primitive_phases)
 
     @property
     def num_features(self) -> int:

@@ -14,9 +14,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hdril.data.schema import PAD, DatasetMeta
+from hdril.data.schema import DatasetMeta
 from hdril.errors import HdrilError
-from hdril.orders import order_name, order_tick_ids
+from hdril.orders import order_name, padded_tick_ids, tick_phase_ids
 
 Windows = Literal["demo", "primitive"]
 POSITION_COMPONENTS = ("x", "y", "z")
@@ -198,16 +198,12 @@ class DataSpec:
 
     def tick_primitives(self, sequence: int) -> np.ndarray:
         """(T,) primitive id per tick of a demo that runs order ``sequence``, PAD past its end."""
-        ticks = order_tick_ids(self.primitive_sequences[sequence], self.primitive_ticks)
-        padded = np.full(self.num_ticks, PAD, dtype=np.int64)
-        padded[: ticks.size] = ticks
-        return padded
+        order = self.primitive_sequences[sequence]
+        return padded_tick_ids(order, self.primitive_ticks, self.num_ticks)
 
     def tick_phases(self, sequence: int) -> np.ndarray:
         """(T,) phase id per tick of order ``sequence``, PAD past its end."""
-        primitive = self.tick_primitives(sequence)
-        phases = np.asarray(self.primitive_phases, dtype=np.int64)[np.maximum(primitive, 0)]
-        return np.where(primitive == PAD, PAD, phases)
+        return tick_phase_ids(self.tick_primitives(sequence), self.primitive_phases)
 
     def order_name(self, sequence: int) -> str:
         return order_name(self.primitive_sequences[sequence], self.primitive_names)
@@ -226,10 +222,6 @@ class DataSpec:
     def tick_primitive(self) -> np.ndarray:
         self.require_fixed_sequence("a per-tick primitive layout")
         return self.tick_primitives(0)
-
-    def tick_phase(self) -> np.ndarray:
-        self.require_fixed_sequence("a per-tick phase layout")
-        return self.tick_phases(0)
 
     def entity_feature_indices(self, entities: Sequence[str]) -> list[int]:
         prefixes = tuple(f"{e}." for e in entities)

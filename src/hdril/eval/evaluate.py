@@ -38,15 +38,13 @@ from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.eval import results
 from hdril.eval.closed_loop import ReplanJob, ReplanResult, replan_many
-from hdril.eval.projection import Projection, Projector, planner_accuracy
+from hdril.eval.projection import Chooser, Projection, Projector, planner_accuracy
 from hdril.eval.stats import Rate
 from hdril.models import catalog
 from hdril.models.base import DynamicsModel
 from hdril.models.baselines import TrajectoryBaseline
 from hdril.models.loading import load_checkpoint
 from hdril.models.metrics import grouped_error, tick_error_cm
-from hdril.models.nearest_order import NearestOrder
-from hdril.models.planner import Planner
 from hdril.run_dirs import run_of
 from hdril.sim.pushes import Push, PushRule, push_rng
 from hdril.sim.tasks import get_task, task_class
@@ -95,8 +93,6 @@ class EvaluationRequest:
 
 # What a dynamics checkpoint may hold: a learned variant, or a closed-form baseline.
 Predictor = DynamicsModel | TrajectoryBaseline
-# What may choose the next primitive: the learned planner or its trivial baseline.
-Chooser = Planner | NearestOrder
 
 
 def default_label(model: Predictor | None, planner: Chooser | None) -> str:
@@ -123,7 +119,7 @@ def _load_models(request: EvaluationRequest) -> tuple[Predictor | None, Chooser 
         model = loaded
     if request.planner is not None:
         loaded = load_checkpoint(request.planner)
-        if not isinstance(loaded, Planner | NearestOrder):
+        if not isinstance(loaded, Chooser):
             raise HdrilError(f"{request.planner}: a {type(loaded).__name__}, not a planner")
         planner = loaded
     return model, planner

@@ -28,6 +28,9 @@ from hdril.models.baselines import TrajectoryBaseline
 from hdril.models.nearest_order import NearestOrder
 from hdril.models.planner import Planner
 
+# What may choose the next primitive: the learned planner or its trivial baseline.
+Chooser = Planner | NearestOrder
+
 
 @dataclass
 class Segment:
@@ -72,7 +75,7 @@ class Projector:
     def __init__(
         self,
         dynamics: DynamicsModel | TrajectoryBaseline,
-        planner: Planner | NearestOrder | None = None,
+        planner: Chooser | None = None,
         samples: int = 1,
         seed: int = 0,
         max_segments: int | None = None,
@@ -214,16 +217,12 @@ class Projector:
         mean, std, primitive = (np.concatenate(x) for x in (means, stds, labels))
         if self.per_primitive:
             primitive[:k] = order[0] if order else 0
-            return _fit_length(mean, std, primitive, spec.num_ticks, order, decisions)
-        primitive[:k] = layout[:k]
-        projection = _fit_length(mean, std, primitive, spec.num_ticks, order, decisions)
-        ran = spec.sequence_ticks(self.sequence)  # the order's own ticks, not its padding
-        projection.mean[ran:] = projection.mean[ran - 1]
-        projection.std[ran:] = 0.0
-        projection.executed = projection.executed[:ran]
-        projection.executed_primitive = projection.executed_primitive[:ran]
-        projection.sequence = list(spec.primitive_sequences[self.sequence])
-        return projection
+        else:  # along the start's own order, cut to its ticks: the rest is a longer one's
+            primitive[:k] = layout[:k]
+            ran = spec.sequence_ticks(self.sequence)
+            mean, std, primitive = mean[:ran], std[:ran], primitive[:ran]
+            order = list(spec.primitive_sequences[self.sequence])
+        return _fit_length(mean, std, primitive, spec.num_ticks, order, decisions)
 
 
 def _fit_length(

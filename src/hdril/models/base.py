@@ -319,7 +319,6 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
             recon = masked_mse(out.pred.float(), target, weight[:, k:])
             step = masked_mse(out.next_states.float(), window[:, 1 : 1 + n], weight[:, 1 : 1 + n])
             step = step if n else None
-            assert out.kl_each is not None, "a weighted loss needs the per-sample KL"
             rows = weight.amax(dim=1)
             kl = (out.kl_each * rows).sum() / rows.sum().clamp_min(1.0)
         if step is None:

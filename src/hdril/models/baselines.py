@@ -415,8 +415,8 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
         datamodule = getattr(self.trainer, "datamodule", None)
         if datamodule is None:
             raise HdrilError(f"{type(self).__name__}: fitting needs a DataModule")
-        train, index, sequence = _collect(datamodule.train_dataloader())
-        val, _, val_sequence = _collect(datamodule.val_dataloader())
+        train, index, sequence = collect_demos(datamodule.train_dataloader())
+        val, _, val_sequence = collect_demos(datamodule.val_dataloader())
         if val is None:
             val = np.zeros((0, self.spec.num_ticks, self.spec.num_features))
         if train is None:
@@ -468,7 +468,7 @@ class TrajectoryBaseline(TrajectoryMetrics, CheckpointClassMixin, L.LightningMod
         self.update_rollout_errors(batch, stage)
 
 
-def _collect(loader: Any) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
+def collect_demos(loader: Any) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
     """Every demo's raw states (n, T, F), index and primitive order from a DataLoader (states
     None when it is empty)."""
     states, index, sequence = [], [], []

@@ -22,7 +22,7 @@ class LatentSample:
     mean: Tensor
     std: Tensor
     kl: Tensor  # scalar: KL(q || N(0, I)) summed over latent dims, averaged over the batch
-    kl_each: Tensor | None = None  # (B,) the same per sample, for losses that weight samples
+    kl_each: Tensor  # (B,) the same per sample, for losses that weight samples
 
 
 class GaussianLatent(nn.Module):

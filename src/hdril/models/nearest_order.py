@@ -23,7 +23,7 @@ from torch import Tensor
 
 from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
-from hdril.models.baselines import prepare_closed_form, resize_fitted_buffers
+from hdril.models.baselines import collect_demos, prepare_closed_form, resize_fitted_buffers
 from hdril.models.loading import CheckpointClassMixin
 from hdril.models.planner import DONE, boundary_labels, boundary_ticks
 
@@ -81,15 +81,11 @@ class NearestOrder(CheckpointClassMixin, L.LightningModule):
         datamodule = getattr(self.trainer, "datamodule", None)
         if datamodule is None:
             raise HdrilError("NearestOrder: fitting needs a DataModule")
-        states, orders, index = [], [], []
-        for batch in datamodule.train_dataloader():
-            states.append(batch["states"].numpy())
-            orders.append(batch["sequence"].numpy())
-            index.append(batch["index"].numpy())
-        if not states:
+        states, index, sequence = collect_demos(datamodule.train_dataloader())
+        if states is None:
             raise HdrilError("NearestOrder: the training loader gave no demos")
-        rows = np.argsort(np.concatenate(index))  # the same fit whatever the loader's order
-        self.fit_arrays(np.concatenate(states)[rows], np.concatenate(orders)[rows])
+        rows = np.argsort(index)  # the same fit whatever the loader's order
+        self.fit_arrays(states[rows], sequence[rows])
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> None:
         if batch_idx == 0:  # a step that changes nothing, so checkpointing runs as for any model

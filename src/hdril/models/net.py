@@ -29,7 +29,7 @@ class NetOutput:
     kl: Tensor
     mean: Tensor
     std: Tensor
-    kl_each: Tensor | None = None  # (B,) KL per sample
+    kl_each: Tensor  # (B,) KL per sample
 
 
 class DynamicsNet(nn.Module):
