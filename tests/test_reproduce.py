@@ -375,5 +375,13 @@ def test_several_orders_add_the_nearest_order_rows(tmp_path: Path) -> None:
         assert (found_row, found_seed) == (row, seed)
         assert args[args.index("--planner") + 1] == chooser
     assert not any(d.startswith(("gru_gru+", "ridge+")) for d in units), "single rows: no order"
+    for seed in (0, 1):  # HDR-IL again, its planner kept to the declared orders
+        args, row, found_seed = units[f"hdr_il+declared_orders-seed{seed}"]
+        assert (row, found_seed) == ("hdr_il+declared_orders", seed)
+        assert args[args.index("--planner-orders") + 1] == "declared"
+        assert args[args.index("--planner") + 1] == str(
+            run_dirs.checkpoint(run.run_dir("planner", seed))
+        )
     one_order = Reproduction(dataclasses.replace(request, task="table_lift_wide"))
     assert one_order.choosers == () and "nearest_order" not in dict(one_order.fits())
+    assert not any("declared" in d for d, *_ in one_order.evaluation_units())

@@ -328,6 +328,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         max_starts=args.max_starts,
         task=args.task,
         pushes=args.pushes,
+        planner_orders=args.planner_orders,
     )
     request.check()
     with _stage_bars(quiet=args.quiet) as progress:
@@ -610,6 +611,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         metavar="SEED",
         help="disturb every rollout by the task's push rule, drawn from SEED (default: none)",
+    )
+    e.add_argument(
+        "--planner-orders",
+        choices=["free", "declared"],
+        default="free",
+        help="free (the paper's): the planner's choice, whatever it is; declared: its best "
+        "choice that keeps the run one of the orders the data declares (default free)",
     )
     e.add_argument("--overwrite", action="store_true", help="replace an existing evaluation")
     e.add_argument("--quiet", action="store_true", help="no progress bars")

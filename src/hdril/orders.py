@@ -71,3 +71,18 @@ def tick_phase_ids(primitive_ids: np.ndarray, primitive_phases: Sequence[int]) -
 def order_name(order: Sequence[int], primitive_names: Sequence[str]) -> str:
     """An order written out: "grasp > move > ..."."""
     return " > ".join(primitive_names[p] for p in order)
+
+
+def next_choices(orders: Sequence[Sequence[int]], ran: Sequence[int], done: int) -> list[int]:
+    """What may follow the primitives ``ran`` so far if the run is to stay one of ``orders``:
+    each order's next primitive where ``ran`` begins it, and ``done`` where an order ends there.
+
+    Empty when ``ran`` begins none of the orders (the run has already left them).
+    """
+    prefix = tuple(ran)
+    allowed: set[int] = set()
+    for order in orders:
+        if tuple(order[: len(prefix)]) != prefix:
+            continue
+        allowed.add(order[len(prefix)] if len(order) > len(prefix) else done)
+    return sorted(allowed)

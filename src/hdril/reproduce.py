@@ -59,6 +59,9 @@ from hdril.resources import conf_dir as find_conf_dir
 from hdril.resources import resolve_shipped
 from hdril.sim.tasks import task_class
 
+# HDR-IL's row again on a task of several orders, its planner kept to the declared ones
+# (hdril evaluate --planner-orders declared)
+HDR_IL_DECLARED = f"{HDR_IL}+declared_orders"
 PUSHED = "-pushed"  # suffix of an evaluation's directory and row under ``--pushes``
 TUNED_FAMILIES = ("single", "multi", PLANNER)  # learned families, each with its own recipe
 
@@ -321,6 +324,7 @@ class Reproduction:
         self.conf_task = task_class(request.task).configs_name()
         self.variants = available_variants(self.conf, self.conf_task, request.variants)
         self.baselines = available_baselines(self.conf, self.conf_task, request.baselines)
+        self.several_orders = len(task_class(request.task).sequences()) > 1
         self.choosers = self.order_choosers()
         self.commands: list[str] = []
         tuning = 0 if request.tune is None else len(self.families())
@@ -449,7 +453,7 @@ class Reproduction:
         baseline, so every Multi row is evaluated a second time choosing its order by the
         nearest training start instead of being given the true one (HDR-IL's planner is
         measured against that rule). None on a task of one order: there is nothing to choose."""
-        if len(task_class(self.request.task).sequences()) < 2 or self.request.baselines == ():
+        if not self.several_orders or self.request.baselines == ():
             return ()
         configured = (self.conf / self.conf_task / f"{NEAREST_ORDER}.yaml").is_file()
         return (NEAREST_ORDER,) if configured else ()
@@ -567,6 +571,9 @@ class Reproduction:
             suffix = "" if req.seeds is None else f"-{run_dirs.seed_name(seed)}"
             hdr_il = ["--ckpt", best(dynamics, seed), "--planner", best(PLANNER, seed)]
             units.append((HDR_IL + suffix, [*hdr_il, *common(seed)], HDR_IL, seed))
+            if self.several_orders:  # the planner kept to the declared orders, beside its own
+                declared = [*hdr_il, "--planner-orders", "declared", *common(seed)]
+                units.append((HDR_IL_DECLARED + suffix, declared, HDR_IL_DECLARED, seed))
             units += [
                 (name + suffix, ["--ckpt", best(name, seed), *common(seed)], name, seed)
                 for name in self.variants

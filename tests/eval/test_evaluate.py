@@ -177,6 +177,13 @@ def test_wrong_kinds_of_checkpoint_are_named(
         )
     with pytest.raises(HdrilError, match="peg_in_hole"):
         evaluate(EvaluationRequest(table_lift_test, tmp_path / "c", task="peg_in_hole"))
+    without_planner = EvaluationRequest(
+        table_lift_test, tmp_path / "d", checkpoint=trained["gru_gru"], planner_orders="declared"
+    )
+    with pytest.raises(HdrilError, match="constrains a planner: pass --planner"):
+        without_planner.check()
+    with pytest.raises(HdrilError, match="--planner-orders must be one of"):
+        EvaluationRequest(table_lift_test, tmp_path / "e", planner_orders="any").check()  # type: ignore[arg-type]
     assert not (tmp_path / "a").exists()  # nothing written for a refused evaluation
 
 

@@ -59,10 +59,20 @@ def test_hdr_il_and_the_baselines_on_two_primitive_orders(tmp_path: Path) -> Non
     outcomes = {}
     for name, extra in (
         ("hdr_il", ["--ckpt", str(checkpoints["resint_multi"]), "--planner"]),
+        (
+            "hdr_il_declared",
+            [
+                "--planner-orders",
+                "declared",
+                "--ckpt",
+                str(checkpoints["resint_multi"]),
+                "--planner",
+            ],
+        ),
         ("gru_gru", ["--ckpt"]),
         ("ridge_multi", ["--ckpt"]),
     ):
-        ckpt = checkpoints["planner" if name == "hdr_il" else name]
+        ckpt = checkpoints["planner" if name.startswith("hdr_il") else name]
         out = tmp_path / name
         args = ["evaluate", "--task", task, *extra, str(ckpt), "--test", str(test)]
         assert hdril([*args, "--samples", "1", "--out", str(out), "--quiet"]) == 0
@@ -79,6 +89,12 @@ def test_hdr_il_and_the_baselines_on_two_primitive_orders(tmp_path: Path) -> Non
         assert rollout["sequence"] == rollout["true_sequence"]
         assert rollout["replanned_sequence"] == rollout["true_sequence"]
     assert outcomes["gru_gru"]["success"]["replanned"] is None
+    declared = outcomes["hdr_il_declared"]  # a 2-step planner, kept to the declared orders
+    assert declared["label"] == "HDR-IL (declared orders)"
+    assert declared["planner_orders"] == "declared" and hdr_il["planner_orders"] == "free"
+    orders = [o["order"].split(" > ") for o in declared["primitive_orders"]]
+    for rollout in declared["rollouts"]:
+        assert rollout["sequence"] in orders and rollout["replanned_sequence"] in orders
     for result in outcomes.values():
         errors = result["errors_by_primitive"]
         assert errors["names"][1] == "turn" and np.isfinite(errors["mean_cm"]).all()

@@ -188,3 +188,65 @@ def test_projection_runs_the_true_order_without_a_planner(two_orders: Path) -> N
     np.testing.assert_array_equal(out.mean[12:], np.repeat(out.mean[11:12], 3, axis=0))
     with pytest.raises(HdrilError, match="order 2 is not one of the 2"):
         single.project(start, sequence=2)
+
+
+class FixedPreferencePlanner(Planner):
+    """A planner whose probabilities are the same at every boundary: what it would pick freely
+    is its favourite primitive every time, a loop."""
+
+    def __init__(self, probs: list[float], **kwargs: object) -> None:
+        super().__init__(**kwargs)
+        self.probs = torch.tensor([probs])
+
+    def predict_next(self, trajectory: torch.Tensor, end: int) -> torch.Tensor:
+        return self.probs
+
+
+class EchoExecutor:
+    """A stand-in for the simulator that reaches every state it is sent to."""
+
+    def reset(self, parameters: np.ndarray, push: object) -> None:
+        pass
+
+    def run(self, states: np.ndarray, primitives: np.ndarray) -> np.ndarray:
+        return np.asarray(states, dtype=np.float64)
+
+    def outcome(self) -> object:
+        from types import SimpleNamespace
+
+        return SimpleNamespace(ok=True, reason="")
+
+
+@pytest.mark.parametrize(
+    ("probs", "declared_order"),
+    [
+        ([0.1, 0.3, 0.2, 0.35, 0.05], [0, 1, 2, 3]),  # prefers 1 to 2 at the branch
+        ([0.1, 0.2, 0.3, 0.35, 0.05], [0, 2, 3]),  # prefers 2: the short order
+    ],
+)
+def test_declared_orders_keep_a_looping_planner_to_the_orders(
+    two_orders: Path, probs: list[float], declared_order: list[int]
+) -> None:
+    from hdril.eval.closed_loop import ReplanJob, replan_rollout
+
+    data, _ = _batch(two_orders, "primitive")
+    start = DemoDataset(two_orders).demo(0)["states"][:1]
+    torch.manual_seed(0)
+    multi = V.GruGruMulti(data=data.spec_dict, **SMALL)
+    planner = FixedPreferencePlanner(probs, data=DemoDataModule(two_orders).spec_dict, **SMALL)
+    free = Projector(multi, planner).project(start)
+    assert free.sequence == [3] * 8  # its favourite at every boundary, until the guard stops it
+    declared = Projector(multi, planner, planner_orders="declared")
+    out = declared.project(start)
+    assert out.sequence == declared_order
+    assert out.decisions == [*declared_order, 4]  # "done" once the order has ended
+    order = ORDERS.index(tuple(declared_order))
+    layout = data.spec.tick_primitives(order)[: data.spec.sequence_ticks(order)]
+    np.testing.assert_array_equal(out.executed_primitive, layout)
+    job = ReplanJob(0, np.zeros(1), start, seed=0)
+    replanned = replan_rollout(EchoExecutor(), declared, job)  # type: ignore[arg-type]
+    assert replanned.sequence == declared_order
+    with pytest.raises(HdrilError, match="planner_orders must be one of"):
+        Projector(multi, planner, planner_orders="strict")  # type: ignore[arg-type]
+    with pytest.raises(HdrilError, match="needs the 1 primitive"):
+        declared.choose(start, 1, ())

@@ -18,7 +18,7 @@ import numpy as np
 
 from hdril.control import TrajectoryExecutor
 from hdril.data.schema import DatasetMeta
-from hdril.eval.projection import Projector
+from hdril.eval.projection import PlannerOrders, Projector
 from hdril.models.loading import load_checkpoint
 from hdril.sim.pushes import Push
 
@@ -51,7 +51,7 @@ def replan_rollout(
     executor.reset(job.parameters, job.push)
     observed = np.asarray(job.observed, dtype=np.float64)
     k = len(observed)
-    choice = projector.choose(observed, 0)
+    choice = projector.choose(observed, 0, ())
     sequence: list[int] = []
     if choice >= projector.spec.num_primitives:
         history = executor.run(observed, np.zeros(k, dtype=np.int64))
@@ -64,7 +64,7 @@ def replan_rollout(
             actual = executor.run(segment.mean, np.full(len(segment.mean), segment.primitive))
             history = np.concatenate([history, actual])
             position += 1
-            _, segment = projector.next_segment(history, position)
+            _, segment = projector.next_segment(history, position, sequence)
     outcome = executor.outcome()
     return ReplanResult(job.index, bool(outcome.ok), outcome.reason, history, sequence)
 
@@ -79,6 +79,7 @@ def _init_worker(
     planner: str | None,
     samples: int,
     seed: int,
+    planner_orders: PlannerOrders = "free",
     single_thread: bool = True,
 ) -> None:
     import torch
@@ -88,7 +89,13 @@ def _init_worker(
     model = load_checkpoint(dynamics)
     plan = load_checkpoint(planner) if planner else None
     _WORKER["executor"] = TrajectoryExecutor.from_meta(meta)
-    _WORKER["projector"] = Projector(model, plan, samples=samples, seed=seed)  # type: ignore[arg-type]
+    _WORKER["projector"] = Projector(
+        model,  # type: ignore[arg-type]
+        plan,  # type: ignore[arg-type]
+        samples=samples,
+        seed=seed,
+        planner_orders=planner_orders,
+    )
 
 
 def _run_job(job: ReplanJob) -> ReplanResult:
@@ -108,9 +115,10 @@ def replan_many(
     samples: int,
     seed: int,
     workers: int,
+    planner_orders: PlannerOrders = "free",
 ) -> Iterator[ReplanResult]:
     """Re-planned rollouts of ``jobs`` in ``workers`` processes, yielded in job order."""
-    init = (meta, str(dynamics), str(planner) if planner else None, samples, seed)
+    init = (meta, str(dynamics), str(planner) if planner else None, samples, seed, planner_orders)
     if workers <= 1:
         _init_worker(*init, single_thread=False)
         for job in jobs:

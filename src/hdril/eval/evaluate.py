@@ -38,7 +38,14 @@ from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.eval import results
 from hdril.eval.closed_loop import ReplanJob, ReplanResult, replan_many
-from hdril.eval.projection import Chooser, Projection, Projector, planner_accuracy
+from hdril.eval.projection import (
+    PLANNER_ORDERS,
+    Chooser,
+    PlannerOrders,
+    Projection,
+    Projector,
+    planner_accuracy,
+)
 from hdril.eval.stats import Rate
 from hdril.models import catalog
 from hdril.models.base import DynamicsModel
@@ -72,6 +79,7 @@ class EvaluationRequest:
     max_starts: int | None = None
     task: str | None = None
     pushes: int | None = None  # push seed (hdril.sim.pushes); None: undisturbed execution
+    planner_orders: PlannerOrders = "free"  # what the planner may choose (Projector)
     command: str = field(default_factory=lambda: shlex.join(["hdril", *sys.argv[1:]]))
 
     def check(self) -> None:
@@ -89,6 +97,15 @@ class EvaluationRequest:
             raise HdrilError(f"--max-starts must be at least 1, got {self.max_starts}")
         if self.planner is not None and self.checkpoint is None:
             raise HdrilError("--planner needs a dynamics checkpoint (--ckpt) to plan for")
+        if self.planner_orders not in PLANNER_ORDERS:
+            raise HdrilError(
+                f"--planner-orders must be one of {list(PLANNER_ORDERS)}, "
+                f"got {self.planner_orders!r}"
+            )
+        if self.planner_orders != "free" and self.planner is None:
+            raise HdrilError(
+                f"--planner-orders {self.planner_orders} constrains a planner: pass --planner"
+            )
 
 
 # What a dynamics checkpoint may hold: a learned variant, or a closed-form baseline.
@@ -257,7 +274,13 @@ def project(
             (demos[i, : ran[i]], true_primitive[i, : ran[i]].astype(np.int64)) for i in range(n)
         ]
     else:
-        projector = Projector(model, planner, samples=request.samples, seed=request.seed)
+        projector = Projector(
+            model,
+            planner,
+            samples=request.samples,
+            seed=request.seed,
+            planner_orders=request.planner_orders,
+        )
         k = spec.observed
         for i in range(n):
             start, seed = demos[i, :k], request.seed + int(index[i])
@@ -331,6 +354,7 @@ def execute(
             samples=request.samples,
             seed=request.seed,
             workers=request.workers,
+            planner_orders=request.planner_orders,
         ):
             replanned.append(result)
             if progress:
@@ -401,6 +425,8 @@ def record(
     }
     pushes = None
     label = request.label or default_label(model, planner)
+    if request.planner_orders != "free" and not request.label:
+        label = f"{label} ({request.planner_orders} orders)"
     if request.pushes is not None:
         rule = dataclasses.asdict(push_rule_of(p.meta))
         pushes = {"seed": request.pushes, "rule": rule}
@@ -426,6 +452,7 @@ def record(
         # where the executed primitive order comes from: what chose it (the planner, or its
         # baseline), or "true": the start's own order, given rather than predicted
         "order_source": catalog.variant_of(planner) if planner is not None else "true",
+        "planner_orders": request.planner_orders if planner is not None else None,
         "primitive_orders": [
             {"order": spec.order_name(s), "starts": int((p.sequence == s).sum())}
             for s in range(spec.num_sequences)

@@ -8,7 +8,10 @@ Every row of the paper's Table 2 comes out of this one code path:
   trajectory so far; a single model's prediction is executed along that order too (its gripper
   schedule and its length), as it has no way to say which order it predicted;
 * HDR-IL (a Multi model with a planner) asks the planner at every boundary which primitive comes
-  next, or whether the task is done, and runs that primitive's sub-model.
+  next, or whether the task is done, and runs that primitive's sub-model. The paper's planner
+  chooses freely among all of them; ``planner_orders="declared"`` lets it choose only what keeps
+  the run one of the orders the data declares (no primitive repeated where no order repeats it,
+  "done" only where an order ends), so only its choice between orders is left to it.
 
 Each segment draws ``samples`` latent samples and continues from their mean; their spread is kept
 per tick. The same :meth:`Projector.next_segment` serves re-planning in closed loop, where the
@@ -17,7 +20,9 @@ history is the simulator's actual states instead of the projection's own predict
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 import torch
@@ -27,9 +32,14 @@ from hdril.models.base import DynamicsModel
 from hdril.models.baselines import TrajectoryBaseline
 from hdril.models.nearest_order import NearestOrder
 from hdril.models.planner import Planner
+from hdril.orders import next_choices
 
 # What may choose the next primitive: the learned planner or its trivial baseline.
 Chooser = Planner | NearestOrder
+# What a planner may choose from: every primitive and "done" (the paper's), or only the
+# continuations of the declared orders.
+PlannerOrders = Literal["free", "declared"]
+PLANNER_ORDERS: tuple[str, ...] = get_args(PlannerOrders)
 
 
 @dataclass
@@ -70,6 +80,9 @@ class Projector:
         samples: latent samples per segment; 1 uses the latent mean (deterministic).
         seed: seed of the sampling noise (a ``torch.Generator``; no global RNG is touched).
         max_segments: guard against a planner that never says "done" (default 2 x primitives).
+        planner_orders: ``free`` (the paper's): the planner's most probable choice, whatever it
+            is; ``declared``: its most probable choice among those that keep the primitives run
+            so far one of the data's declared orders.
     """
 
     def __init__(
@@ -79,9 +92,14 @@ class Projector:
         samples: int = 1,
         seed: int = 0,
         max_segments: int | None = None,
+        planner_orders: PlannerOrders = "free",
     ) -> None:
         if samples < 1:
             raise HdrilError(f"samples must be at least 1, got {samples}")
+        if planner_orders not in PLANNER_ORDERS:
+            raise HdrilError(
+                f"planner_orders must be one of {list(PLANNER_ORDERS)}, got {planner_orders!r}"
+            )
         if planner is not None and not dynamics.per_primitive:
             raise HdrilError(
                 f"a planner needs a Multi model (one network per primitive); "
@@ -99,6 +117,7 @@ class Projector:
         self.samples = samples
         self.seed = seed
         self.max_segments = max_segments or 2 * spec.num_primitives
+        self.planner_orders = planner_orders
         self.generator = torch.Generator().manual_seed(seed)
         self.sequence = 0  # the true primitive order of the start being projected
 
@@ -121,11 +140,12 @@ class Projector:
         self.generator.manual_seed(seed)
 
     # -- one segment -----------------------------------------------------------------------
-    def choose(self, history: np.ndarray, position: int) -> int:
+    def choose(self, history: np.ndarray, position: int, ran: Sequence[int] = ()) -> int:
         """The primitive to run after ``history`` (t, F); ``num_primitives`` means "done".
 
         Without a planner: the start's true order (``use_sequence``), ``position`` being the
-        segment's number.
+        segment's number. ``ran``: the primitives run so far, which ``planner_orders="declared"``
+        continues.
         """
         done = self.spec.num_primitives
         if self.planner is None:
@@ -134,8 +154,19 @@ class Projector:
             order = self.spec.primitive_sequences[self.sequence]
             return order[position] if position < len(order) else done
         trajectory = torch.as_tensor(history, dtype=torch.float32).unsqueeze(0)
-        probs = self.planner.predict_next(trajectory, trajectory.shape[1])
-        return int(probs.argmax(dim=-1)[0])
+        probs = self.planner.predict_next(trajectory, trajectory.shape[1])[0]
+        if self.planner_orders == "declared":
+            if len(ran) != position:
+                raise HdrilError(
+                    f"planner_orders='declared' needs the {position} primitive(s) run so far, "
+                    f"got {len(ran)}"
+                )
+            allowed = next_choices(self.spec.primitive_sequences, ran, done)
+            if allowed:  # empty only if the run left the declared orders: choose freely
+                mask = torch.full_like(probs, float("-inf"))
+                mask[allowed] = 0.0
+                probs = probs + mask
+        return int(probs.argmax())
 
     @torch.no_grad()
     def predict(self, history: np.ndarray, primitive: int, first: bool) -> Segment:
@@ -163,11 +194,14 @@ class Projector:
         std = states.std(axis=0) if sample else np.zeros_like(states[0])
         return Segment(primitive, states.mean(axis=0), std)
 
-    def next_segment(self, history: np.ndarray, position: int) -> tuple[int, Segment | None]:
-        """The choice after ``history`` and its segment; None when done (or out of segments)."""
+    def next_segment(
+        self, history: np.ndarray, position: int, ran: Sequence[int] = ()
+    ) -> tuple[int, Segment | None]:
+        """The choice after ``history`` and the primitives ``ran`` so far, and its segment; None
+        when done (or out of segments)."""
         if position >= self.max_segments:
             return self.spec.num_primitives, None
-        choice = self.choose(history, position)
+        choice = self.choose(history, position, ran)
         if choice >= self.spec.num_primitives:
             return choice, None
         return choice, self.predict(history, choice, first=position == 0)
@@ -200,7 +234,7 @@ class Projector:
         history = means[0]
         position = 0
         while True:
-            choice, segment = self.next_segment(history, position)
+            choice, segment = self.next_segment(history, position, order)
             if self.planner is not None and position < self.max_segments:
                 decisions.append(choice)
             if segment is None:
