@@ -424,13 +424,13 @@ def record(
         else Rate(sum(r.success for r in replanned), n).to_dict(),
     }
     pushes = None
-    label = request.label or default_label(model, planner)
-    if request.planner_orders != "free" and not request.label:
-        label = f"{label} ({request.planner_orders} orders)"
+    notes = [] if request.planner_orders == "free" else [f"{request.planner_orders} orders"]
     if request.pushes is not None:
         rule = dataclasses.asdict(push_rule_of(p.meta))
         pushes = {"seed": request.pushes, "rule": rule}
-        label = request.label or f"{label} (pushed)"
+        notes.append("pushed")
+    label = default_label(model, planner) + (f" ({', '.join(notes)})" if notes else "")
+    label = request.label or label
     return {
         "schema": results.SCHEMA,
         "task": p.meta.task,
