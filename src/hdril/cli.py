@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from hdril.errors import HdrilError, WriteFailed
+from hdril.orders import PLANNER_ORDERS
 from hdril.paths import check_output_path, path_arg
 
 MAX_PIXELS = 4096  # the tiny renderer aborts the process on frames it cannot allocate
@@ -614,7 +615,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     e.add_argument(
         "--planner-orders",
-        choices=["free", "declared"],
+        choices=PLANNER_ORDERS,
         default="free",
         help="free (the paper's): the planner's choice, whatever it is; declared: its best "
         "choice that keeps the run one of the orders the data declares (default free)",

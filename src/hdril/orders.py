@@ -10,10 +10,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from itertools import pairwise
+from typing import Literal, get_args
 
 import numpy as np
 
 PAD = -1  # primitive and phase id of the ticks past a shorter demo's end
+# What a planner may choose from at a boundary: every primitive and "done" (the paper's), or
+# only the continuations of the declared orders (``next_choices``).
+PlannerOrders = Literal["free", "declared"]
+PLANNER_ORDERS: tuple[str, ...] = get_args(PlannerOrders)
 
 
 def order_ids(

@@ -567,8 +567,12 @@ class Reproduction:
         units: list[tuple[str, list[str], str, int | None]] = [
             (EXPERT, ["--expert", *common(req.seed)], EXPERT, None)
         ]
+
+        def suffix_of(seed: int) -> str:
+            return "" if req.seeds is None else f"-{run_dirs.seed_name(seed)}"
+
         for seed in req.train_seeds:
-            suffix = "" if req.seeds is None else f"-{run_dirs.seed_name(seed)}"
+            suffix = suffix_of(seed)
             hdr_il = ["--ckpt", best(dynamics, seed), "--planner", best(PLANNER, seed)]
             units.append((HDR_IL + suffix, [*hdr_il, *common(seed)], HDR_IL, seed))
             if self.several_orders:  # the planner kept to the declared orders, beside its own
@@ -585,7 +589,7 @@ class Reproduction:
         for chooser in self.choosers:  # every Multi row again, its order chosen, not given
             plan = ["--planner", best(chooser)]
             for seed in req.train_seeds:
-                suffix = "" if req.seeds is None else f"-{run_dirs.seed_name(seed)}"
+                suffix = suffix_of(seed)
                 units += [
                     (f"{name}+{chooser}{suffix}",
                      ["--ckpt", best(name, seed), *plan, *common(seed)], f"{name}+{chooser}", seed)

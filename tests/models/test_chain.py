@@ -8,6 +8,7 @@ primitive sits at a different tick in each order.
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -212,8 +213,6 @@ class EchoExecutor:
         return np.asarray(states, dtype=np.float64)
 
     def outcome(self) -> object:
-        from types import SimpleNamespace
-
         return SimpleNamespace(ok=True, reason="")
 
 
@@ -248,5 +247,3 @@ def test_declared_orders_keep_a_looping_planner_to_the_orders(
     assert replanned.sequence == declared_order
     with pytest.raises(HdrilError, match="planner_orders must be one of"):
         Projector(multi, planner, planner_orders="strict")  # type: ignore[arg-type]
-    with pytest.raises(HdrilError, match="needs the 1 primitive"):
-        declared.choose(start, 1, ())

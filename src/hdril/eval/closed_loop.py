@@ -18,8 +18,9 @@ import numpy as np
 
 from hdril.control import TrajectoryExecutor
 from hdril.data.schema import DatasetMeta
-from hdril.eval.projection import PlannerOrders, Projector
+from hdril.eval.projection import Projector
 from hdril.models.loading import load_checkpoint
+from hdril.orders import PlannerOrders
 from hdril.sim.pushes import Push
 
 
@@ -51,20 +52,18 @@ def replan_rollout(
     executor.reset(job.parameters, job.push)
     observed = np.asarray(job.observed, dtype=np.float64)
     k = len(observed)
-    choice = projector.choose(observed, 0, ())
+    choice = projector.choose(observed, ())
     sequence: list[int] = []
     if choice >= projector.spec.num_primitives:
         history = executor.run(observed, np.zeros(k, dtype=np.int64))
     else:
         history = executor.run(observed, np.full(k, choice, dtype=np.int64))
-        position = 0
         segment = projector.predict(history, choice, first=True)
         while segment is not None:
             sequence.append(segment.primitive)
             actual = executor.run(segment.mean, np.full(len(segment.mean), segment.primitive))
             history = np.concatenate([history, actual])
-            position += 1
-            _, segment = projector.next_segment(history, position, sequence)
+            _, segment = projector.next_segment(history, sequence)
     outcome = executor.outcome()
     return ReplanResult(job.index, bool(outcome.ok), outcome.reason, history, sequence)
 

@@ -38,20 +38,14 @@ from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.eval import results
 from hdril.eval.closed_loop import ReplanJob, ReplanResult, replan_many
-from hdril.eval.projection import (
-    PLANNER_ORDERS,
-    Chooser,
-    PlannerOrders,
-    Projection,
-    Projector,
-    planner_accuracy,
-)
+from hdril.eval.projection import Chooser, Projection, Projector, planner_accuracy
 from hdril.eval.stats import Rate
 from hdril.models import catalog
 from hdril.models.base import DynamicsModel
 from hdril.models.baselines import TrajectoryBaseline
 from hdril.models.loading import load_checkpoint
 from hdril.models.metrics import grouped_error, tick_error_cm
+from hdril.orders import PLANNER_ORDERS, PlannerOrders
 from hdril.run_dirs import run_of
 from hdril.sim.pushes import Push, PushRule, push_rng
 from hdril.sim.tasks import get_task, task_class

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, get_args
 
 import numpy as np
 import torch
@@ -32,14 +31,10 @@ from hdril.models.base import DynamicsModel
 from hdril.models.baselines import TrajectoryBaseline
 from hdril.models.nearest_order import NearestOrder
 from hdril.models.planner import Planner
-from hdril.orders import next_choices
+from hdril.orders import PLANNER_ORDERS, PlannerOrders, next_choices
 
 # What may choose the next primitive: the learned planner or its trivial baseline.
 Chooser = Planner | NearestOrder
-# What a planner may choose from: every primitive and "done" (the paper's), or only the
-# continuations of the declared orders.
-PlannerOrders = Literal["free", "declared"]
-PLANNER_ORDERS: tuple[str, ...] = get_args(PlannerOrders)
 
 
 @dataclass
@@ -140,14 +135,15 @@ class Projector:
         self.generator.manual_seed(seed)
 
     # -- one segment -----------------------------------------------------------------------
-    def choose(self, history: np.ndarray, position: int, ran: Sequence[int] = ()) -> int:
-        """The primitive to run after ``history`` (t, F); ``num_primitives`` means "done".
+    def choose(self, history: np.ndarray, ran: Sequence[int]) -> int:
+        """The primitive to run after ``history`` (t, F) and the primitives ``ran`` so far;
+        ``num_primitives`` means "done".
 
-        Without a planner: the start's true order (``use_sequence``), ``position`` being the
-        segment's number. ``ran``: the primitives run so far, which ``planner_orders="declared"``
-        continues.
+        Without a planner: the start's true order (``use_sequence``) at position ``len(ran)``.
+        ``planner_orders="declared"`` continues ``ran`` along a declared order.
         """
         done = self.spec.num_primitives
+        position = len(ran)
         if self.planner is None:
             if not self.per_primitive:
                 return 0 if position == 0 else done
@@ -156,11 +152,6 @@ class Projector:
         trajectory = torch.as_tensor(history, dtype=torch.float32).unsqueeze(0)
         probs = self.planner.predict_next(trajectory, trajectory.shape[1])[0]
         if self.planner_orders == "declared":
-            if len(ran) != position:
-                raise HdrilError(
-                    f"planner_orders='declared' needs the {position} primitive(s) run so far, "
-                    f"got {len(ran)}"
-                )
             allowed = next_choices(self.spec.primitive_sequences, ran, done)
             if allowed:  # empty only if the run left the declared orders: choose freely
                 mask = torch.full_like(probs, float("-inf"))
@@ -194,17 +185,15 @@ class Projector:
         std = states.std(axis=0) if sample else np.zeros_like(states[0])
         return Segment(primitive, states.mean(axis=0), std)
 
-    def next_segment(
-        self, history: np.ndarray, position: int, ran: Sequence[int] = ()
-    ) -> tuple[int, Segment | None]:
+    def next_segment(self, history: np.ndarray, ran: Sequence[int]) -> tuple[int, Segment | None]:
         """The choice after ``history`` and the primitives ``ran`` so far, and its segment; None
         when done (or out of segments)."""
-        if position >= self.max_segments:
+        if len(ran) >= self.max_segments:
             return self.spec.num_primitives, None
-        choice = self.choose(history, position, ran)
+        choice = self.choose(history, ran)
         if choice >= self.spec.num_primitives:
             return choice, None
-        return choice, self.predict(history, choice, first=position == 0)
+        return choice, self.predict(history, choice, first=not ran)
 
     # -- whole trajectories ----------------------------------------------------------------
     def project(
@@ -232,10 +221,9 @@ class Projector:
         order: list[int] = []
         decisions: list[int] = []
         history = means[0]
-        position = 0
         while True:
-            choice, segment = self.next_segment(history, position, order)
-            if self.planner is not None and position < self.max_segments:
+            choice, segment = self.next_segment(history, order)
+            if self.planner is not None and len(order) < self.max_segments:
                 decisions.append(choice)
             if segment is None:
                 break
@@ -247,14 +235,13 @@ class Projector:
             else:
                 labels.append(layout[k:])
             history = np.concatenate([history, segment.mean])
-            position += 1
         mean, std, primitive = (np.concatenate(x) for x in (means, stds, labels))
         if self.per_primitive:
             primitive[:k] = order[0] if order else 0
         else:  # along the start's own order, cut to its ticks: the rest is a longer one's
             primitive[:k] = layout[:k]
-            ran = spec.sequence_ticks(self.sequence)
-            mean, std, primitive = mean[:ran], std[:ran], primitive[:ran]
+            ticks = spec.sequence_ticks(self.sequence)
+            mean, std, primitive = mean[:ticks], std[:ticks], primitive[:ticks]
             order = list(spec.primitive_sequences[self.sequence])
         return _fit_length(mean, std, primitive, spec.num_ticks, order, decisions)
 
