@@ -244,6 +244,30 @@ def test_training_seeds_vary_and_the_data_seed_stays(tmp_path: Path) -> None:
             Reproduction(ReproduceRequest("table_lift", "small", tmp_path, seeds=bad))
 
 
+def test_fits_whose_evaluations_are_recorded_are_not_repeated(tmp_path: Path) -> None:
+    """Seed 0's records copied in (its checkpoints gone): only seed 1 and the baseline train."""
+    request = ReproduceRequest(
+        "table_lift", "small", tmp_path, conf_dir=CONF, seeds=(0, 1),
+        variants=("resint_multi", "gru_gru"), baselines=("ridge",),
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    fitted: list[tuple[str, int | None]] = []
+    run._fit = lambda name, threads, seed=None: fitted.append((name, seed))  # type: ignore[method-assign]
+    for name, _, _, seed in run.evaluation_units():
+        if seed == 0:
+            (tmp_path / "eval" / name).mkdir(parents=True)
+            (tmp_path / "eval" / name / "evaluation.json").write_text("{}")
+    run.train()
+    assert sorted(fitted) == [("gru_gru", 1), ("planner", 1), ("resint_multi", 1), ("ridge", 0)]
+    # every fit stays in the recorded commands and counts as a step
+    assert sum(" fit " in f" {c} " for c in run.commands) == 7
+    # HDR-IL's planner is needed while HDR-IL's seed-1 row is missing, not the other rows'
+    assert run.needed("planner", 1)
+    (tmp_path / "eval" / "hdr_il-seed1").mkdir()
+    (tmp_path / "eval" / "hdr_il-seed1" / "evaluation.json").write_text("{}")
+    assert not run.needed("planner", 1) and run.needed("resint_multi", 1)
+
+
 def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeypatch) -> None:
     """With every evaluation already on disk, run() only aggregates: rows, seeds, per-seed."""
     request = ReproduceRequest(

@@ -531,11 +531,28 @@ class Reproduction:
         self.say(f"fit: {name} done in {time.perf_counter() - started:.0f} s")
         self._done(f"fit {name}")
 
+    def needed(self, name: str, seed: int | None) -> bool:
+        """Whether an evaluation still to run reads this fit's checkpoint. A fit whose every
+        evaluation is recorded is not repeated, so records copied from another machine (or
+        kept after the checkpoints were deleted) complete a run without retraining."""
+        best = str(run_dirs.checkpoint(self.run_dir(name, seed)))
+        return any(
+            best in args and not results.is_evaluation_dir(self.out / "eval" / directory)
+            for directory, args, _, _ in self.evaluation_units()
+        )
+
     def train(self) -> None:
         fits = self.fits()
         for name, seed in fits:
             self.commands.append(shlex.join(["hdril", "fit", *self.fit_args(name, seed)]))
-        jobs = min(self.request.jobs, len(fits))
+        for name, seed in [f for f in fits if not self.needed(*f)]:
+            self.say(
+                f"fit: {name} not needed (every evaluation of {self.run_dir(name, seed)} "
+                "is recorded)"
+            )
+            self._done(f"fit {name}")
+        fits = [f for f in fits if self.needed(*f)]
+        jobs = max(1, min(self.request.jobs, len(fits)))
         threads = max(1, (os.cpu_count() or 1) // jobs)
         with ThreadPoolExecutor(jobs) as pool:
             for future in [pool.submit(self._fit, n, threads, seed) for n, seed in fits]:
