@@ -18,7 +18,7 @@ model:
     first_state_only: false      # [true: only the first state read]
     # Training path (BENCHMARKS.md, "Training"); the reference path in brackets.
     kernel: fused                # [modules: the nn.Module calls]
-    compute_dtype: bfloat16      # [float32]
+    compute_dtype: auto          # bfloat16 where the hardware has it, else float32 [float32]
     fc_activation: relu          # [none]
 data:
   train_path: data/table_lift/train.h5

@@ -19,7 +19,7 @@ model:
     encoder_step_weight: 1.0     # [0.0: next-input head untrained under teacher forcing]
     # Training path (BENCHMARKS.md, "Training"); the reference path in brackets.
     decoder_kernel: fused        # [modules: the nn.Module calls, per tick]
-    compute_dtype: bfloat16      # [float32]
+    compute_dtype: auto          # bfloat16 where the hardware has it, else float32 [float32]
     batch_sub_models: true       # [false: the sub-models one after another]
     decoder_input: fc_output     # the FC stack's output is the next decoder input
                                  # [paper: gru_output, the stack a read-out]

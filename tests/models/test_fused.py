@@ -333,3 +333,46 @@ def test_fused_adam_takes_the_default_adams_step(table_lift_train: Path, cls: ty
     assert stepped["default"].keys() == stepped["fused"].keys()
     for name, value in stepped["default"].items():
         torch.testing.assert_close(stepped["fused"][name], value, rtol=1e-5, atol=1e-7, msg=name)
+
+
+def test_auto_dtype_is_bfloat16_only_where_the_hardware_multiplies_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from hdril.models import fused
+
+    cpu = torch.device("cpu")
+    native = fused.native_bfloat16(cpu)
+    assert native == bool(
+        torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported()
+    )
+    assert fused.torch_dtype("auto", cpu) == (torch.bfloat16 if native else torch.float32)
+    assert not fused.native_bfloat16(torch.device("meta"))
+    for has, dtype in ((True, torch.bfloat16), (False, torch.float32)):
+        monkeypatch.setattr(fused, "native_bfloat16", lambda device, has=has: has)
+        assert fused.torch_dtype("auto") == dtype
+        # explicit choices are kept whatever the hardware
+        assert fused.torch_dtype("bfloat16") == torch.bfloat16
+        assert fused.torch_dtype("float32") == torch.float32
+
+
+@pytest.mark.parametrize("cls", [V.GruGru, V.ResIntMulti, Planner], ids=lambda c: c.__name__)
+@pytest.mark.parametrize("has", [True, False], ids=["native", "emulated"])
+def test_auto_dtype_model_computes_what_its_resolved_dtype_does(
+    table_lift_train: Path, monkeypatch: pytest.MonkeyPatch, cls: type, has: bool
+) -> None:
+    from hdril.models import fused
+
+    monkeypatch.setattr(fused, "native_bfloat16", lambda device: has)
+    dm, batch = _batch(table_lift_train, cls)
+    losses = {}
+    for dtype in ("auto", "float32", "bfloat16"):
+        model = _model(cls, dm, decoder_kernel="fused", compute_dtype=dtype).eval()
+        with torch.no_grad():
+            losses[dtype] = _loss(model, batch)
+    assert torch.equal(losses["auto"], losses["bfloat16" if has else "float32"])
+    assert not torch.equal(losses["float32"], losses["bfloat16"])  # the dtype reached the matmuls
+    # the module path runs float32 whatever auto would pick
+    modules = _model(cls, dm, decoder_kernel="modules", compute_dtype="auto").eval()
+    reference = _model(cls, dm, **REFERENCE).eval()
+    with torch.no_grad():
+        assert torch.equal(_loss(modules, batch), _loss(reference, batch))

@@ -112,7 +112,10 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
             function either way (float32: equal up to summation order).
         compute_dtype: dtype of the fused decoder's matmuls, in training and evaluation;
             ``bfloat16`` keeps float32 master weights and gradients, and the recurrent state,
-            loss, KL, normalisation and metrics in float32. Needs ``decoder_kernel: fused``.
+            loss, KL, normalisation and metrics in float32, and needs ``decoder_kernel:
+            fused``. ``auto``: bfloat16 on hardware that multiplies it natively (a CUDA GPU of
+            compute capability 8+, a CPU with AMX or AVX-512-BF16), float32 elsewhere, where
+            bfloat16 is emulated and slower (``hdril.models.fused.native_bfloat16``).
         batch_sub_models: Multi models only: in the training and validation objective the
             per-primitive encoders and decoders run as one batched computation (stacked
             weights; shorter windows padded, the padding left out of the loss) instead of one
@@ -161,7 +164,7 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
         lr_min: float = 1e-6,
         decoder_input: DecoderInput = "fc_output",
         decoder_kernel: DecoderKernel = "fused",
-        compute_dtype: ComputeDtype = "bfloat16",
+        compute_dtype: ComputeDtype = "auto",
         batch_sub_models: bool = True,
         adam_impl: AdamImpl = "fused",
     ) -> None:
@@ -176,7 +179,7 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
                 value in options, f"{name}: {arg} must be one of {list(options)}, got {value!r}"
             )
         require(
-            decoder_kernel == "fused" or compute_dtype == "float32",
+            decoder_kernel == "fused" or compute_dtype != "bfloat16",
             f"{name}: compute_dtype {compute_dtype!r} needs decoder_kernel: fused "
             "(the module path runs in float32)",
         )
@@ -278,7 +281,9 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
     def _kernel(self) -> tuple[DecoderKernel, torch.dtype]:
         hp = self.hparams
         kernel = hp.get("decoder_kernel", "modules")
-        return kernel, torch_dtype(hp.get("compute_dtype", "float32"))
+        if kernel == "modules":
+            return kernel, torch.float32  # the module path runs in float32 (``auto`` included)
+        return kernel, torch_dtype(hp.get("compute_dtype", "float32"), self.device)
 
     def run_net(
         self, net: DynamicsNet, observed: Tensor, target: Tensor | None, steps: int, **kw: Any

@@ -21,6 +21,7 @@ decoder (loss, KL, normalisation, metrics) stay float32.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, get_args
@@ -29,7 +30,7 @@ import torch
 from torch import Tensor, nn
 from torch.autograd import Function
 
-ComputeDtype = Literal["float32", "bfloat16"]
+ComputeDtype = Literal["auto", "float32", "bfloat16"]
 COMPUTE_DTYPES: tuple[str, ...] = get_args(ComputeDtype)
 DecoderKernel = Literal["modules", "fused"]
 DECODER_KERNELS: tuple[str, ...] = get_args(DecoderKernel)
@@ -37,9 +38,26 @@ DecoderInput = Literal["fc_output", "gru_output"]
 DECODER_INPUTS: tuple[str, ...] = get_args(DecoderInput)
 
 
-def torch_dtype(name: ComputeDtype) -> torch.dtype:
+@functools.cache
+def native_bfloat16(device: torch.device) -> bool:
+    """Whether ``device`` multiplies bfloat16 matrices in hardware: a CUDA GPU of compute
+    capability 8.0 or later, or a CPU with AMX or AVX-512-BF16. Elsewhere bfloat16 matmuls are
+    emulated, several times *slower* than float32 (measured on an AVX2-only CPU: about a fifth
+    of float32's throughput, ``BENCHMARKS.md``), so ``auto`` must not pick it there."""
+    if device.type == "cuda":
+        return torch.cuda.get_device_capability(device)[0] >= 8
+    if device.type == "cpu":
+        return bool(torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported())
+    return False
+
+
+def torch_dtype(name: ComputeDtype, device: torch.device | None = None) -> torch.dtype:
+    """The dtype ``name`` means on ``device`` (default the CPU): ``auto`` is bfloat16 where the
+    hardware has it and float32 elsewhere."""
     if name not in COMPUTE_DTYPES:
         raise ValueError(f"compute dtype must be one of {list(COMPUTE_DTYPES)}, got {name!r}")
+    if name == "auto":
+        name = "bfloat16" if native_bfloat16(device or torch.device("cpu")) else "float32"
     return torch.bfloat16 if name == "bfloat16" else torch.float32
 
 

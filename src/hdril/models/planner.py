@@ -104,7 +104,8 @@ class Planner(SpecModule):
             forward, the encoder GRU's weight gradients once per window); ``modules`` through
             its ``nn.Module`` calls, the reference. The same function either way.
         compute_dtype: dtype of the fused kernel's matmuls (``bfloat16``: float32 master
-            weights, GRU state, logits and loss). Needs ``kernel: fused``.
+            weights, GRU state, logits and loss; needs ``kernel: fused``). ``auto``: bfloat16
+            where the hardware has it, float32 elsewhere (as the dynamics models').
         adam_impl: ``fused`` (one multi-tensor Adam kernel per step) or ``default``
             (PyTorch's own choice, the reference path's).
     """
@@ -130,7 +131,7 @@ class Planner(SpecModule):
         softmax_before_loss: bool = False,
         first_state_only: bool = False,
         kernel: DecoderKernel = "fused",
-        compute_dtype: ComputeDtype = "bfloat16",
+        compute_dtype: ComputeDtype = "auto",
         adam_impl: AdamImpl = "fused",
     ) -> None:
         super().__init__()
@@ -139,7 +140,7 @@ class Planner(SpecModule):
                 f"Planner: kernel must be one of {list(DECODER_KERNELS)} and compute_dtype one of "
                 f"{list(COMPUTE_DTYPES)}, got {kernel!r}, {compute_dtype!r}"
             )
-        if kernel == "modules" and compute_dtype != "float32":
+        if kernel == "modules" and compute_dtype == "bfloat16":
             raise HdrilError(
                 f"Planner: compute_dtype {compute_dtype!r} needs kernel: fused "
                 "(the module path runs in float32)"
@@ -174,7 +175,8 @@ class Planner(SpecModule):
             window = window[:, :1]
         x = self.graph(window) if self.graph is not None else window
         if self.hparams.get("kernel", "modules") == "fused":
-            return self._fused(x, window[:, -1], torch_dtype(self.hparams.compute_dtype))
+            dtype = torch_dtype(self.hparams.compute_dtype, window.device)
+            return self._fused(x, window[:, -1], dtype)
         _, h = self.encoder_gru(x)
         latent = self.encoder_fc(h[-1])
         out, _ = self.decoder_gru(window[:, -1:], latent.unsqueeze(0))
