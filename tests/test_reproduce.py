@@ -60,6 +60,33 @@ def test_plan_of_a_paper_scale_run(tmp_path: Path) -> None:
     assert run.train_path == tmp_path / "data/table_lift/train.h5"
 
 
+def test_step_budgets_replace_the_time_budget(tmp_path: Path, capsys) -> None:
+    """--steps: a fixed optimiser-step count and no time limit, for that model only."""
+    request = ReproduceRequest(
+        "table_lift", "paper", tmp_path, conf_dir=CONF, steps={"resint_multi": 911, "planner": 50}
+    )
+    run = Reproduction(request, say=lambda _: None)
+    multi = run.fit_args("resint_multi")
+    assert multi[multi.index("--trainer.max_steps") + 1] == "911"
+    assert multi[multi.index("--trainer.max_time") + 1] == "null"
+    assert multi.count("--trainer.max_time") == 1
+    assert run.fit_args("planner")[run.fit_args("planner").index("--trainer.max_steps") + 1] == "50"
+    gru = run.fit_args("gru_gru")  # untouched: the scale's time budget
+    assert "--trainer.max_steps" not in gru and gru[gru.index("--trainer.max_time") + 1] != "null"
+    for steps, budgets, message in (
+        ({"transformer": 5}, {}, "--steps transformer=...: no such model"),
+        ({"gru_gru": 0}, {}, "expected a positive step count"),
+        ({"gru_gru": 5}, {"gru_gru": "00:00:01:00"}, "give one budget per model"),
+    ):
+        with pytest.raises(HdrilError, match=message):
+            Reproduction(ReproduceRequest("table_lift", "paper", tmp_path, steps=steps,
+                                          budgets=budgets))  # fmt: skip
+    bad = ["reproduce", "--task", "table_lift", "--scale", "small", "--out", str(tmp_path / "o")]
+    assert hdril([*bad, "--steps", "gru_gru"]) == 2
+    assert "expected NAME=STEPS" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
 def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatch) -> None:
     """comparison.md's ``hdril reproduce`` line, run again, asks for exactly the same run."""
     import shlex
@@ -71,7 +98,7 @@ def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatc
         jobs=1, variants=("resint_multi", "gru_gru"), samples=4, gifs=0,
         extra_fit_args=("--trainer.max_epochs=2",),
         budgets={"gru_gru": "00:00:30:00", "planner": "00:00:05:00"},
-        seeds=(0, 1, 2), baselines=("ridge", "nearest_multi"),
+        steps={"resint_multi": 911}, seeds=(0, 1, 2), baselines=("ridge", "nearest_multi"),
         tune=4, tune_budget="00:00:02:00",
     )  # fmt: skip
     bare = ReproduceRequest("table_lift", "small", tmp_path / "o", baselines=())

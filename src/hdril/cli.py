@@ -349,6 +349,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         if not sep or value.count(":") != 3:
             raise HdrilError(f"--budget {item!r}: expected NAME=DD:HH:MM:SS")
         budgets[name] = value
+    steps = {}
+    for item in args.steps:
+        name, sep, value = item.partition("=")
+        if not sep or not value.isdigit():
+            raise HdrilError(f"--steps {item!r}: expected NAME=STEPS, e.g. resint_multi=911")
+        steps[name] = int(value)
     request = ReproduceRequest(
         task=args.task,
         scale=args.scale,
@@ -369,6 +375,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         pushes=args.pushes,
         recipes=Path(args.recipes) if args.recipes else None,
         budgets=budgets,
+        steps=steps,
         seeds=tuple(args.seeds) if args.seeds is not None else None,
         baselines=() if args.no_baselines else (tuple(args.baselines) if args.baselines else None),
     )
@@ -673,6 +680,15 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="NAME=DD:HH:MM:SS",
         help="training time of one model (planner, a variant), overriding the scale's",
+    )
+    rp.add_argument(
+        "--steps",
+        action="append",
+        default=[],
+        metavar="NAME=STEPS",
+        help="train a model for this many optimiser steps with no time limit, instead of the "
+        "scale's time budget: e.g. the step count its timed fit reached on another machine, so "
+        "seeds trained on machines of different speeds get the same training",
     )
     rp.add_argument(
         "--tune",

@@ -133,6 +133,7 @@ class ReproduceRequest:
     gifs: int = 1
     extra_fit_args: tuple[str, ...] = ()
     budgets: dict[str, str] = field(default_factory=dict)  # overrides of the scale's budgets
+    steps: dict[str, int] = field(default_factory=dict)  # optimiser-step budgets, no time limit
     seeds: tuple[int, ...] | None = None  # training seeds; None: just ``seed``
     baselines: tuple[str, ...] | None = None  # None: BASELINE_ROWS with a config; (): none
     tune: int | None = None  # trials of each family's recipe study; None: no tuning
@@ -160,6 +161,8 @@ class ReproduceRequest:
             args.append(f"--fit-arg={extra}")
         for name, budget in sorted(self.budgets.items()):
             args += ["--budget", f"{name}={budget}"]
+        for name, steps in sorted(self.steps.items()):
+            args += ["--steps", f"{name}={steps}"]
         if self.seeds is not None:
             args += ["--seeds", *(str(s) for s in self.seeds)]
         if self.baselines is not None:
@@ -205,6 +208,16 @@ class ReproduceRequest:
                     f"--budget {name}=...: no such model; one of {PLANNER}, "
                     f"{', '.join(learned_names())}"
                 )
+        for name, steps in self.steps.items():
+            if name != PLANNER and name not in learned_names():
+                raise HdrilError(
+                    f"--steps {name}=...: no such model; one of {PLANNER}, "
+                    f"{', '.join(learned_names())}"
+                )
+            if not 1 <= steps <= 10**9:
+                raise HdrilError(f"--steps {name}={steps}: expected a positive step count")
+            if name in self.budgets:
+                raise HdrilError(f"--steps {name} and --budget {name}: give one budget per model")
         if self.tune is not None and not 1 <= self.tune <= 10_000:
             raise HdrilError(f"--tune must be between 1 and 10000 trials, got {self.tune}")
         if self.tune_budget is not None and not _is_duration(self.tune_budget):
@@ -483,7 +496,9 @@ class Reproduction:
             budget = (
                 req.budgets.get(name) or self.scale.budgets.get(name) or self.scale.default_budget
             )
-            if budget:
+            if name in req.steps:  # e.g. the step count another machine's timed fit reached
+                args += ["--trainer.max_steps", str(req.steps[name]), "--trainer.max_time", "null"]
+            elif budget:
                 args += ["--trainer.max_time", budget]
         args += [
             "--data.train_path", str(self.train_path),
