@@ -4,9 +4,9 @@
 # of 512, so that 800 demonstrations and 1,000 optimiser steps each are enough for HDR-IL's
 # ResInt Multi to grasp within ~1-2 cm and succeed in closed loop. The patience is longer than
 # paper.yaml's because an epoch here is only ~45 optimiser steps. The budget is 1,000 optimiser
-# steps (one core on the idle machine: ResInt Multi 80 s, GRU-GRU about 4.3 minutes), so the
-# demo's result does not depend on how busy the machine is; `hdril reproduce --scale demo` caps
-# each fit at 5 minutes too.
+# steps (one core on an idle AMX machine: ResInt Multi 80 s, GRU-GRU about 4.3 minutes; on an
+# AVX2-only one in float32, 132 s and about 6.5 minutes), so the demo's result does not depend on
+# how busy the machine is; `hdril reproduce --scale demo` caps each fit at 15 minutes too.
 model:
   init_args:
     hidden_size: 128

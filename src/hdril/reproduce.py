@@ -99,9 +99,11 @@ SCALES = {
         {"table_lift": 20, "peg_in_hole": 10},
         "scale/demo.yaml",
         "scale/demo_planner.yaml",
-        # 1,000 steps per model (conf/scale/demo.yaml); the times are caps for a busy machine
+        # 1,000 steps per model (conf/scale/demo.yaml); the times are caps for a busy machine,
+        # loose enough that a slow idle one still runs all the steps (GRU-GRU: 315 s for 775
+        # steps on an AVX2-only CPU, where a 5-minute cap stopped it)
         budgets={PLANNER: "00:00:00:40"},
-        default_budget="00:00:05:00",
+        default_budget="00:00:15:00",
         tune_budget="00:00:01:00",
     ),
     "paper": Scale(
