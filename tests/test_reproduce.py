@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -357,10 +358,17 @@ def test_small_scale_end_to_end_and_resume(tmp_path: Path, capsys) -> None:
     expert = json.loads((out / "eval/expert/evaluation.json").read_text())
     assert expert["success"]["open_loop"]["successes"] == 10
     capsys.readouterr()
-    # the same command again trains and evaluates nothing
+    # the same command again trains and evaluates nothing: every fit's evaluations are recorded
     assert hdril(args) == 0
     said = capsys.readouterr().out
-    assert said.count("already trained") == 6 and "evaluate:" not in said
+    assert said.count("not needed (every evaluation") == 6 and "evaluate:" not in said
+    assert " ...\n" not in said  # no fit or evaluation started
+    # with an evaluation gone, only that row is redone, from its finished fit
+    shutil.rmtree(out / "eval" / "gru_gru")
+    assert hdril(args) == 0
+    said = capsys.readouterr().out
+    assert "fit: gru_gru already trained" in said and said.count("not needed") == 5
+    assert "evaluate: gru_gru ..." in said and said.count("evaluate:") == 1
 
 
 @pytest.mark.slow
