@@ -287,8 +287,9 @@ def test_fits_whose_evaluations_are_recorded_are_not_repeated(tmp_path: Path) ->
             (tmp_path / "eval" / name / "evaluation.json").write_text("{}")
     run.train()
     assert sorted(fitted) == [("gru_gru", 1), ("planner", 1), ("resint_multi", 1), ("ridge", 0)]
-    # every fit stays in the recorded commands and counts as a step
+    # every fit stays in the recorded commands; each skipped one counts as a finished step
     assert sum(" fit " in f" {c} " for c in run.commands) == 7
+    assert run._steps_done == 3
     # HDR-IL's planner is needed while HDR-IL's seed-1 row is missing, not the other rows'
     assert run.needed("planner", 1)
     (tmp_path / "eval" / "hdr_il-seed1").mkdir()
