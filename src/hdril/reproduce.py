@@ -548,27 +548,34 @@ class Reproduction:
         self.say(f"fit: {name} done in {time.perf_counter() - started:.0f} s")
         self._done(f"fit {name}")
 
-    def needed(self, name: str, seed: int | None) -> bool:
+    def pending_checkpoints(self) -> set[str]:
+        """Every argument of the evaluations not yet recorded (their checkpoints among them)."""
+        return {
+            arg
+            for directory, args, _, _ in self.evaluation_units()
+            if not results.is_evaluation_dir(self.out / "eval" / directory)
+            for arg in args
+        }
+
+    def needed(self, name: str, seed: int | None, pending: set[str] | None = None) -> bool:
         """Whether an evaluation still to run reads this fit's checkpoint. A fit whose every
         evaluation is recorded is not repeated, so records copied from another machine (or
         kept after the checkpoints were deleted) complete a run without retraining."""
-        best = str(run_dirs.checkpoint(self.run_dir(name, seed)))
-        return any(
-            best in args and not results.is_evaluation_dir(self.out / "eval" / directory)
-            for directory, args, _, _ in self.evaluation_units()
-        )
+        pending = self.pending_checkpoints() if pending is None else pending
+        return str(run_dirs.checkpoint(self.run_dir(name, seed))) in pending
 
     def train(self) -> None:
         fits = self.fits()
         for name, seed in fits:
             self.commands.append(shlex.join(["hdril", "fit", *self.fit_args(name, seed)]))
-        for name, seed in [f for f in fits if not self.needed(*f)]:
+        pending = self.pending_checkpoints()
+        for name, seed in [f for f in fits if not self.needed(*f, pending)]:
             self.say(
                 f"fit: {name} not needed (every evaluation of {self.run_dir(name, seed)} "
                 "is recorded)"
             )
             self._done(f"fit {name}")
-        fits = [f for f in fits if self.needed(*f)]
+        fits = [f for f in fits if self.needed(*f, pending)]
         jobs = max(1, min(self.request.jobs, len(fits)))
         threads = max(1, (os.cpu_count() or 1) // jobs)
         with ThreadPoolExecutor(jobs) as pool:

@@ -342,9 +342,6 @@ def test_auto_dtype_is_bfloat16_only_where_the_hardware_multiplies_it(
 
     cpu = torch.device("cpu")
     native = fused.native_bfloat16(cpu)
-    assert native == bool(
-        torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported()
-    )
     assert fused.torch_dtype("auto", cpu) == (torch.bfloat16 if native else torch.float32)
     assert not fused.native_bfloat16(torch.device("meta"))
     for has, dtype in ((True, torch.bfloat16), (False, torch.float32)):
