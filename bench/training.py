@@ -15,7 +15,13 @@ size and threads, it runs Lightning ``fit`` for a few batches per path, the two 
   decisions), as ``hdril evaluate`` and the validation metric use it, median of 3 after a
   warm-up;
 * the loss of both paths on one fixed batch with the same weights and no sampling, and their
-  relative difference.
+  relative difference;
+* the matmul work of one training demo (forward and backward of the loss on that batch, counted
+  by ``torch.utils.flop_counter`` on the reference path), the matmul rate each path reaches with
+  it, and the rate this CPU reaches on one GRU step's matmul in the new path's dtype
+  (``bench/matmul_dtype.py``), measured in the same run. Their ratio bounds what any faster
+  kernel in that dtype can still gain: a path already at the matmul rate has nothing left but
+  less arithmetic or a cheaper dtype.
 
 The load average before and after is printed: on a shared machine only the ratios mean much.
 
@@ -36,9 +42,12 @@ from typing import Any
 import lightning as L
 import torch
 import yaml
+from torch.utils.flop_counter import FlopCounterMode
 
 from hdril.data.datamodule import DemoDataModule
+from hdril.models.fused import torch_dtype
 from hdril.models.planner import Planner
+from matmul_dtype import gflops as matmul_gflops
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = (
@@ -145,6 +154,28 @@ def _loss(model: L.LightningModule, batch: dict[str, Any]) -> float:
     return float(model.objective(batch, sample=False)["loss"])
 
 
+def _effective_dtype(model: L.LightningModule) -> torch.dtype:
+    """The dtype the model's matmuls run in (``auto`` resolved; the module path: float32)."""
+    if isinstance(model, Planner):
+        if model.hparams.get("kernel", "modules") != "fused":
+            return torch.float32
+        return torch_dtype(model.hparams.compute_dtype, model.device)
+    return model._kernel()[1]
+
+
+def _train_flops(model: L.LightningModule, batch: dict[str, Any]) -> float:
+    """Matmul FLOPs of one training step on ``batch`` (forward and backward of the loss)."""
+    with FlopCounterMode(display=False) as counter:
+        if isinstance(model, Planner):
+            windows, labels = model.boundary_samples(batch["states"])
+            loss = model.loss(model(windows), labels)
+        else:
+            loss = model.objective(batch, sample=True)["loss"]
+        loss.backward()
+    model.zero_grad(set_to_none=True)
+    return float(counter.get_total_flops())
+
+
 def bench_variant(
     task: str,
     variant: str,
@@ -154,7 +185,7 @@ def bench_variant(
     batch_size: int,
     repeats: int,
     new: dict[str, Any],
-) -> dict[str, float]:
+) -> dict[str, Any]:
     config = yaml.safe_load((ROOT / "conf" / task / f"{variant}.yaml").read_text())
     cls = _model_class(config["model"]["class_path"])
     init = dict(config["model"].get("init_args", {}))
@@ -176,10 +207,18 @@ def bench_variant(
             model = cls(data=dm.spec_dict, **options)
             if repeat == 0:
                 losses[path] = _loss(model, batch)  # same seed: the same weights in both paths
+                if path == "old":
+                    flops = _train_flops(model, batch) / batch["states"].shape[0]
             rates[path]["train"].append(_train_rate(model, dm, warmup, batches, clip))
             rates[path]["val"].append(_validation_rate(model, batch["states"], dm.spec.observed))
     params = sum(p.numel() for p in model.parameters())
-    result = {"params": float(params), "loss_old": losses["old"], "loss_new": losses["new"]}
+    result = {
+        "params": float(params),
+        "loss_old": losses["old"],
+        "loss_new": losses["new"],
+        "gflop_per_demo": flops / 1e9,
+        "dtype": _effective_dtype(model),
+    }
     for path in ("old", "new"):
         for stage in ("train", "val"):
             result[f"{stage}_{path}"] = statistics.median(rates[path][stage])
@@ -197,6 +236,13 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     parser.add_argument(
+        "--peak-batches",
+        type=int,
+        nargs="+",
+        default=[16, 64, 256],
+        help="batch sizes of the GRU-step matmul whose best rate is the CPU's reference rate",
+    )
+    parser.add_argument(
         "--new",
         nargs="*",
         default=[],
@@ -213,11 +259,21 @@ def main() -> None:
         f"interleaved runs per path (median), {args.threads} thread(s), {os.cpu_count()} CPUs; "
         f"new path: {new or 'config as shipped'}; load average {load[0]:.1f} / {load[1]:.1f}"
     )
+    peaks = {
+        dtype: max(matmul_gflops(b, dtype, calls=50, repeats=5) for b in args.peak_batches)
+        for dtype in (torch.float32, torch.bfloat16)
+    }
+    print(
+        "# GRU-step matmul, best of batches "
+        f"{' / '.join(map(str, args.peak_batches))}: float32 {peaks[torch.float32]:.1f}, "
+        f"bfloat16 {peaks[torch.bfloat16]:.1f} GFLOP/s"
+    )
     print(
         "| variant | params | train old | train new | x | val old | val new | x "
-        "| loss float32 | loss new | rel. diff |"
+        "| loss float32 | loss new | rel. diff | GFLOP / train demo | GFLOP/s old | GFLOP/s new "
+        "| new dtype | matmul GFLOP/s in it | new / matmul |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for variant in args.variants:
         r = bench_variant(
             args.task,
@@ -230,11 +286,17 @@ def main() -> None:
             new,
         )
         diff = abs(r["loss_new"] - r["loss_old"]) / max(abs(r["loss_old"]), 1e-12)
+        dtype = r["dtype"]
+        rate_old = r["gflop_per_demo"] * r["train_old"]
+        rate_new = r["gflop_per_demo"] * r["train_new"]
         print(
             f"| {variant} | {r['params'] / 1e6:.2f} M | {r['train_old']:.1f} | "
             f"{r['train_new']:.1f} | {r['train_new'] / r['train_old']:.2f} | "
             f"{r['val_old']:.1f} | {r['val_new']:.1f} | {r['val_new'] / r['val_old']:.2f} | "
-            f"{r['loss_old']:.5f} | {r['loss_new']:.5f} | {diff:.1e} |",
+            f"{r['loss_old']:.5f} | {r['loss_new']:.5f} | {diff:.1e} | "
+            f"{r['gflop_per_demo']:.3f} | {rate_old:.1f} | {rate_new:.1f} | "
+            f"{str(dtype).removeprefix('torch.')} | {peaks[dtype]:.1f} | "
+            f"{rate_new / peaks[dtype]:.2f} |",
             flush=True,
         )
     load = os.getloadavg()
