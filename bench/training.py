@@ -131,8 +131,8 @@ def _validation_rate(model: L.LightningModule, states: torch.Tensor, observed: i
 
     def run() -> None:
         if isinstance(model, Planner):
-            windows, _ = model.boundary_samples(states)
-            model(windows)
+            windows, progress, _ = model.boundary_samples(states)
+            model.decide(windows, progress)
         else:
             model.rollout(states[:, :observed])
 
@@ -149,8 +149,8 @@ def _validation_rate(model: L.LightningModule, states: torch.Tensor, observed: i
 @torch.no_grad()
 def _loss(model: L.LightningModule, batch: dict[str, Any]) -> float:
     if isinstance(model, Planner):
-        windows, labels = model.boundary_samples(batch["states"])
-        return float(model.loss(model(windows), labels))
+        windows, progress, labels = model.boundary_samples(batch["states"])
+        return float(model.loss(model.decide(windows, progress), labels))
     return float(model.objective(batch, sample=False)["loss"])
 
 
@@ -167,8 +167,8 @@ def _train_flops(model: L.LightningModule, batch: dict[str, Any]) -> float:
     """Matmul FLOPs of one training step on ``batch`` (forward and backward of the loss)."""
     with FlopCounterMode(display=False) as counter:
         if isinstance(model, Planner):
-            windows, labels = model.boundary_samples(batch["states"])
-            loss = model.loss(model(windows), labels)
+            windows, progress, labels = model.boundary_samples(batch["states"])
+            loss = model.loss(model.decide(windows, progress), labels)
         else:
             loss = model.objective(batch, sample=True)["loss"]
         loss.backward()

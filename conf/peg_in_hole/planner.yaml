@@ -16,6 +16,8 @@ model:
     # Fixes of the original's flaws (design §5); the original's setting is in brackets.
     softmax_before_loss: false   # [true: cross-entropy on softmax outputs]
     first_state_only: false      # [true: only the first state read]
+    # Beyond the paper: true also feeds the primitives run so far (a count per primitive).
+    progress_input: false
     # Training path (BENCHMARKS.md, "Training"); the reference path in brackets.
     kernel: fused                # [modules: the nn.Module calls]
     compute_dtype: auto          # bfloat16 where the hardware has it, else float32 [float32]

@@ -40,8 +40,10 @@ class ScriptedPlanner(Planner):
         super().__init__(**kwargs)
         self.choices = choices
         self.calls = 0
+        self.ran: list[list[int]] = []  # what the projection said had run, per call
 
-    def predict_next(self, trajectory: torch.Tensor, end: int) -> torch.Tensor:
+    def predict_next(self, trajectory: torch.Tensor, end: int, ran: object = None) -> torch.Tensor:
+        self.ran.append(list(ran or []))  # type: ignore[call-overload]
         probs = torch.zeros(1, len(self.labels))
         probs[0, self.choices[self.calls]] = 1.0
         self.calls += 1
@@ -77,6 +79,7 @@ def test_planner_chooses_the_primitives_and_says_done(specs: dict, start: np.nda
     out = Projector(model, planner).project(start[:1])
     assert out.sequence == [0, 2]
     assert out.decisions == [0, 2, 6]
+    assert planner.ran == [[], [0], [0, 2]]  # each boundary is told what has run before it
     assert out.length == 10 + 12  # grasp, then lift; then "done"
     assert out.executed.shape == (22, 21)
     assert (out.primitive[:10] == 0).all() and (out.primitive[10:22] == 2).all()

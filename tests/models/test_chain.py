@@ -126,13 +126,16 @@ def test_planner_samples_each_demos_own_boundaries(two_orders: Path) -> None:
     assert boundary_ticks(spec, 1) == [0, 4, 7, 11, 15]
     assert boundary_labels(spec, 1) == [0, 1, 2, 3, 4]
     planner = Planner(data=data.spec_dict, history=2, **SMALL)
-    windows, labels = planner.boundary_samples(batch["states"], batch["sequence"])
+    windows, progress, labels = planner.boundary_samples(batch["states"], batch["sequence"])
     assert len(labels) == 4 * 4 + 4 * 5
     # a short demo's "done" sample reads the two states before its own end, not the padding's
     short = batch["states"][batch["sequence"] == 0]
     done = windows[:16][labels[:16] == 4]
     torch.testing.assert_close(done, planner.normalize(short[:, 10:12]))
     assert int((labels == 1).sum()) == 4, "only the long order decides on primitive 1"
+    # what has run before each sample follows the demo's own order
+    assert progress[:16][labels[:16] == 4].tolist() == [[1.0, 0.0, 1.0, 1.0]] * 4
+    assert progress[16:][labels[16:] == 2].tolist() == [[1.0, 1.0, 0.0, 0.0]] * 4
 
 
 def test_planner_accuracy_reads_each_starts_true_order() -> None:
@@ -199,7 +202,7 @@ class FixedPreferencePlanner(Planner):
         super().__init__(**kwargs)
         self.probs = torch.tensor([probs])
 
-    def predict_next(self, trajectory: torch.Tensor, end: int) -> torch.Tensor:
+    def predict_next(self, trajectory: torch.Tensor, end: int, ran: object = None) -> torch.Tensor:
         return self.probs
 
 

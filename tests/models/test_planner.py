@@ -45,7 +45,7 @@ def test_history_window_takes_the_states_before_the_boundary_and_pads_with_the_f
 def test_boundary_samples_shapes_and_labels(spec: dict) -> None:
     planner = _planner(spec, history=5)
     states = torch.randn(3, 70, 21)
-    windows, labels = planner.boundary_samples(states)
+    windows, _, labels = planner.boundary_samples(states)
     assert windows.shape == (3 * 7, 5, 21)
     assert labels.tolist() == [j for j in range(7) for _ in range(3)]
     # sample (boundary 2, demo 1) ends with the state just before tick 22, normalised
@@ -56,10 +56,79 @@ def test_boundary_samples_shapes_and_labels(spec: dict) -> None:
 
 def test_gradients_reach_every_parameter(spec: dict) -> None:
     planner = _planner(spec)
-    windows, labels = planner.boundary_samples(torch.randn(2, 70, 21))
+    windows, _, labels = planner.boundary_samples(torch.randn(2, 70, 21))
     planner.loss(planner(windows), labels).backward()
     missing = [n for n, p in planner.named_parameters() if p.grad is None or not p.grad.any()]
     assert not missing
+
+
+def test_boundary_samples_count_the_primitives_run_before_each(spec: dict) -> None:
+    _, progress, _ = _planner(spec).boundary_samples(torch.randn(2, 70, 21))
+    assert progress.shape == (2 * 7, 6)
+    for j in range(7):  # boundary j follows primitives 0 .. j-1 of the one order
+        expected = [[1.0 if p < j else 0.0 for p in range(6)]] * 2
+        assert progress[2 * j : 2 * j + 2].tolist() == expected
+
+
+@pytest.mark.parametrize("kernel", ["modules", "fused"])
+def test_progress_input_reaches_every_parameter_and_both_kernels_agree(
+    spec: dict, kernel: str
+) -> None:
+    torch.manual_seed(0)
+    planner = _planner(spec, progress_input=True, kernel=kernel, compute_dtype="float32")
+    assert planner.decoder_gru.input_size == 21 + 6
+    windows, progress, labels = planner.boundary_samples(torch.randn(2, 70, 21))
+    planner.loss(planner.decide(windows, progress), labels).backward()
+    missing = [n for n, p in planner.named_parameters() if p.grad is None or not p.grad.any()]
+    assert not missing
+    assert planner.decoder_gru.weight_ih_l0.grad[:, 21:].abs().sum() > 0  # the count's columns
+    other = _planner(spec, progress_input=True, kernel="modules", compute_dtype="float32")
+    other.load_state_dict(planner.state_dict())
+    torch.testing.assert_close(
+        other.decide(windows, progress), planner.decide(windows, progress), rtol=1e-5, atol=1e-5
+    )
+
+
+def test_progress_input_changes_the_decision_and_is_required(spec: dict) -> None:
+    torch.manual_seed(0)
+    planner = _planner(spec, progress_input=True)
+    window = torch.randn(1, planner.history, 21)
+    before, after = (
+        planner(window, planner.progress_counts([])),
+        planner(window, planner.progress_counts([0, 1])),
+    )
+    assert not torch.allclose(before, after)
+    with pytest.raises(HdrilError, match=r"reads the primitives run so far.*\(1, 6\) count"):
+        planner(window)
+    with pytest.raises(HdrilError, match="predict_next needs ran="):
+        planner.predict_next(torch.randn(1, 5, 21), 5)
+    probs = planner.predict_next(torch.randn(1, 5, 21), 5, ran=[0])
+    assert probs.shape == (1, 7) and float(probs.sum()) == pytest.approx(1.0)
+    # a planner without the option reads no count (and the decoder's input is the state alone)
+    assert _planner(spec).decoder_gru.input_size == 21
+
+
+def _fit_on_constant_demos(spec: dict, progress_input: bool) -> float:
+    """Accuracy after training on demos whose states never change: every boundary's window is
+    the same, so only what has run tells the boundaries apart."""
+    torch.manual_seed(0)
+    planner = _planner(spec, progress_input=progress_input, state_noise=0.0)
+    states = torch.zeros(4, 70, 21) + planner.norm_mean  # normalised: all zeros
+    windows, progress, labels = planner.boundary_samples(states)
+    optimiser = torch.optim.Adam(planner.parameters(), lr=1e-2)
+    for _ in range(150):
+        optimiser.zero_grad()
+        planner.loss(planner.decide(windows, progress), labels).backward()
+        optimiser.step()
+    with torch.no_grad():
+        return (planner.decide(windows, progress).argmax(-1) == labels).float().mean().item()
+
+
+def test_only_a_planner_told_what_ran_can_tell_identical_windows_apart(spec: dict) -> None:
+    """The loop measured on table_lift_turn in miniature: the window alone cannot say which
+    boundary it is (at best one label of 7 right), the count of primitives run can."""
+    assert _fit_on_constant_demos(spec, progress_input=False) <= 1 / 7 + 1e-6
+    assert _fit_on_constant_demos(spec, progress_input=True) == 1.0
 
 
 def test_flaw_options_change_what_they_say(spec: dict) -> None:
@@ -116,7 +185,7 @@ def test_planner_learns_the_sequence_on_a_tiny_dataset(
     module = DemoDataModule(table_lift_train, table_lift_test)
     module.setup("test")
     states = module.test_set.states
-    windows, labels = model.boundary_samples(states)
+    windows, _, labels = model.boundary_samples(states)
     with torch.no_grad():
         accuracy = (model(windows).argmax(-1) == labels).float().mean().item()
     assert accuracy > 0.6, accuracy

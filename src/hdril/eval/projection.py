@@ -150,7 +150,7 @@ class Projector:
             order = self.spec.primitive_sequences[self.sequence]
             return order[position] if position < len(order) else done
         trajectory = torch.as_tensor(history, dtype=torch.float32).unsqueeze(0)
-        probs = self.planner.predict_next(trajectory, trajectory.shape[1])[0]
+        probs = self.planner.predict_next(trajectory, trajectory.shape[1], ran=ran)[0]
         if self.planner_orders == "declared":
             allowed = next_choices(self.spec.primitive_sequences, ran, done)
             if allowed:  # empty only if the run left the declared orders: choose freely

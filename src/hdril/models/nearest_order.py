@@ -14,6 +14,7 @@ evaluate --planner`` takes.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import lightning as L
@@ -104,10 +105,13 @@ class NearestOrder(CheckpointClassMixin, L.LightningModule):
         return self.orders[torch.cdist(start.double(), self.seeds.double()).argmin(dim=1)]
 
     @torch.no_grad()
-    def predict_next(self, trajectory: Tensor, end: int) -> Tensor:
+    def predict_next(
+        self, trajectory: Tensor, end: int, ran: Sequence[int] | None = None
+    ) -> Tensor:
         """One-hot (B, P + 1) of what follows tick ``end`` in each start's nearest order: the
         primitive whose first tick is ``end`` (the one running there, between boundaries), or
-        "done" from the order's end on."""
+        "done" from the order's end on. ``ran`` (the primitives run so far) is not read: the
+        tick already gives the position in the order."""
         out = torch.zeros(trajectory.shape[0], len(self.labels))
         for row, order in enumerate(self.order_of(trajectory).tolist()):
             ticks, labels = boundary_ticks(self.spec, order), boundary_labels(self.spec, order)

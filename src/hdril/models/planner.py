@@ -19,10 +19,17 @@ The original's flaws, each a named option defaulting to the fix:
   outputs, which squashes the gradients; True keeps that.
 * ``first_state_only`` (default False): the original read only the first state of its input
   sequence; True keeps that.
+
+Beyond the paper, ``progress_input`` (default False) also gives the decoder the primitives run
+so far (how often each ran). The paper's window of recent states does not say which primitive
+produced them, so a re-planning planner can choose the same primitive again and again (measured
+on ``table_lift_turn``); with the count it can tell "after *turn*" from "after *move*" even where
+the states look alike.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import torch
@@ -100,6 +107,9 @@ class Planner(SpecModule):
         gat_skip: also feed the raw state to the GRU next to the attention output.
         softmax_before_loss: the original's flaw (see module docstring).
         first_state_only: the original's flaw (see module docstring).
+        progress_input: also read the primitives run before the boundary (a count per
+            primitive, beside the window's last state at the decoder GRU); ``predict_next`` then
+            needs them (``ran``). The training samples take them from each demo's own order.
         kernel: ``fused`` runs the network through ``hdril.models.fused`` (weights cast once per
             forward, the encoder GRU's weight gradients once per window); ``modules`` through
             its ``nn.Module`` calls, the reference. The same function either way.
@@ -130,6 +140,7 @@ class Planner(SpecModule):
         gat_skip: bool = False,
         softmax_before_loss: bool = False,
         first_state_only: bool = False,
+        progress_input: bool = False,
         kernel: DecoderKernel = "fused",
         compute_dtype: ComputeDtype = "auto",
         adam_impl: AdamImpl = "fused",
@@ -160,7 +171,8 @@ class Planner(SpecModule):
         self.encoder_fc = mlp(
             hidden_size, hidden_size, hidden_size, encoder_fc_layers, fc_activation
         )
-        self.decoder_gru = nn.GRU(f, hidden_size, batch_first=True)
+        progress = self.spec.num_primitives if progress_input else 0
+        self.decoder_gru = nn.GRU(f + progress, hidden_size, batch_first=True)
         self.decoder_fc = mlp(
             hidden_size, hidden_size, len(self.labels), decoder_fc_layers, fc_activation
         )
@@ -169,17 +181,31 @@ class Planner(SpecModule):
             self.register_buffer(f"{stage}_confusion", torch.zeros(n, n), persistent=False)
 
     # -- the network -----------------------------------------------------------------------
-    def forward(self, window: Tensor) -> Tensor:
-        """Logits (B, P + 1) from a window of normalised states (B, H, F)."""
+    @property
+    def reads_progress(self) -> bool:
+        return bool(self.hparams.get("progress_input", False))
+
+    def forward(self, window: Tensor, progress: Tensor | None = None) -> Tensor:
+        """Logits (B, P + 1) from a window of normalised states (B, H, F) and, with
+        ``progress_input``, the primitives run before it (B, P): how often each ran."""
         if self.hparams.first_state_only:
             window = window[:, :1]
+        last = window[:, -1]
+        if self.reads_progress:
+            if progress is None or progress.shape != (window.shape[0], self.spec.num_primitives):
+                got = None if progress is None else tuple(progress.shape)
+                raise HdrilError(
+                    "Planner: this planner reads the primitives run so far (progress_input); "
+                    f"pass a ({window.shape[0]}, {self.spec.num_primitives}) count, got {got}"
+                )
+            last = torch.cat([last, progress.to(last)], dim=-1)
         x = self.graph(window) if self.graph is not None else window
         if self.hparams.get("kernel", "modules") == "fused":
             dtype = torch_dtype(self.hparams.compute_dtype, window.device)
-            return self._fused(x, window[:, -1], dtype)
+            return self._fused(x, last, dtype)
         _, h = self.encoder_gru(x)
         latent = self.encoder_fc(h[-1])
-        out, _ = self.decoder_gru(window[:, -1:], latent.unsqueeze(0))
+        out, _ = self.decoder_gru(last.unsqueeze(1), latent.unsqueeze(0))
         return self.decoder_fc(out[:, 0])
 
     def _fused(self, x: Tensor, last: Tensor, dtype: torch.dtype) -> Tensor:
@@ -197,31 +223,58 @@ class Planner(SpecModule):
         "adam_impl": "default",
     }
 
+    def progress_counts(self, ran: Sequence[int], rows: int = 1) -> Tensor:
+        """(rows, P) how often each primitive occurs in ``ran``, the same for every row."""
+        counts = torch.zeros(self.spec.num_primitives)
+        for primitive in ran:
+            counts[primitive] += 1.0
+        return counts.expand(rows, -1)
+
     @torch.no_grad()
-    def predict_next(self, trajectory: Tensor, end: int) -> Tensor:
-        """Probabilities (B, P + 1) of what follows tick ``end`` of raw ``trajectory`` (B, T, F)."""
+    def predict_next(
+        self, trajectory: Tensor, end: int, ran: Sequence[int] | None = None
+    ) -> Tensor:
+        """Probabilities (B, P + 1) of what follows tick ``end`` of raw ``trajectory`` (B, T, F),
+        the primitives ``ran`` so far having run (read only with ``progress_input``)."""
         window = history_window(self.normalize(trajectory), end, self.history, self.spec.observed)
-        return self(window).softmax(dim=-1)
+        progress = None
+        if self.reads_progress:
+            if ran is None:
+                raise HdrilError(
+                    "Planner: this planner reads the primitives run so far (progress_input); "
+                    "predict_next needs ran="
+                )
+            progress = self.progress_counts(ran, window.shape[0]).to(window.device)
+        return self(window, progress).softmax(dim=-1)
 
     # -- samples ---------------------------------------------------------------------------
     def boundary_samples(
         self, states: Tensor, sequence: Tensor | None = None
-    ) -> tuple[Tensor, Tensor]:
-        """Windows (S, H, F) and labels from whole demos (B, T, F), raw states, that run the
-        primitive orders ``sequence`` (B,) (default: the first declared): one sample per
-        boundary of each demo's own order (B * (P + 1) samples for data of one order)."""
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """Windows (S, H, F), the primitives run before each (S, P: how often each ran) and
+        labels (S,) from whole demos (B, T, F), raw states, that run the primitive orders
+        ``sequence`` (B,) (default: the first declared): one sample per boundary of each demo's
+        own order (B * (P + 1) samples for data of one order)."""
         normalised = self.normalize(states)
         if sequence is None:
             sequence = torch.zeros(states.shape[0], dtype=torch.long)
-        windows, labels = [], []
+        windows, progress, labels = [], [], []
         for s in sorted(set(sequence.tolist())):
             rows = (sequence == s).nonzero().squeeze(1).to(states.device)
             demos = normalised[rows]
             ticks, decisions = boundary_ticks(self.spec, s), boundary_labels(self.spec, s)
-            for label, tick in zip(decisions, ticks):
+            order = self.spec.primitive_sequences[s]
+            for j, (label, tick) in enumerate(zip(decisions, ticks)):
                 windows.append(history_window(demos, tick, self.history, self.spec.observed))
+                progress.append(self.progress_counts(order[:j], len(rows)))
                 labels.append(torch.full((len(rows),), label, dtype=torch.long))
-        return torch.cat(windows), torch.cat(labels).to(states.device)
+        device = states.device
+        return torch.cat(windows), torch.cat(progress).to(device), torch.cat(labels).to(device)
+
+    def decide(self, windows: Tensor, progress: Tensor) -> Tensor:
+        """Logits of boundary samples; the progress counts are used only if the planner reads
+        them."""
+        return self(windows, progress if self.reads_progress else None)
 
     def loss(self, logits: Tensor, labels: Tensor) -> Tensor:
         if self.hparams.softmax_before_loss:
@@ -230,11 +283,11 @@ class Planner(SpecModule):
 
     # -- Lightning hooks -------------------------------------------------------------------
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> Tensor:
-        windows, labels = self.boundary_samples(batch["states"], batch.get("sequence"))
+        windows, progress, labels = self.boundary_samples(batch["states"], batch.get("sequence"))
         noise = self.hparams.state_noise
         if noise > 0:
             windows = windows + noise * torch.randn_like(windows)
-        logits = self(windows)
+        logits = self.decide(windows, progress)
         loss = self.loss(logits, labels)
         accuracy = (logits.argmax(dim=-1) == labels).float().mean()
         size = batch["states"].shape[0]
@@ -243,8 +296,8 @@ class Planner(SpecModule):
         return loss
 
     def _evaluate(self, batch: dict[str, Any], stage: str) -> None:
-        windows, labels = self.boundary_samples(batch["states"], batch.get("sequence"))
-        logits = self(windows)
+        windows, progress, labels = self.boundary_samples(batch["states"], batch.get("sequence"))
+        logits = self.decide(windows, progress)
         predicted = logits.argmax(dim=-1)
         size = batch["states"].shape[0]
         self.log(f"{stage}/loss", self.loss(logits, labels), batch_size=size, sync_dist=True)
