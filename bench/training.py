@@ -45,7 +45,6 @@ import yaml
 from torch.utils.flop_counter import FlopCounterMode
 
 from hdril.data.datamodule import DemoDataModule
-from hdril.models.fused import torch_dtype
 from hdril.models.planner import Planner
 from matmul_dtype import gflops as matmul_gflops
 
@@ -132,7 +131,7 @@ def _validation_rate(model: L.LightningModule, states: torch.Tensor, observed: i
     def run() -> None:
         if isinstance(model, Planner):
             windows, progress, _ = model.boundary_samples(states)
-            model.decide(windows, progress)
+            model(windows, progress)
         else:
             model.rollout(states[:, :observed])
 
@@ -146,32 +145,22 @@ def _validation_rate(model: L.LightningModule, states: torch.Tensor, observed: i
     return states.shape[0] / statistics.median(times)
 
 
-@torch.no_grad()
-def _loss(model: L.LightningModule, batch: dict[str, Any]) -> float:
+def _objective(model: L.LightningModule, batch: dict[str, Any], sample: bool) -> torch.Tensor:
     if isinstance(model, Planner):
         windows, progress, labels = model.boundary_samples(batch["states"])
-        return float(model.loss(model.decide(windows, progress), labels))
-    return float(model.objective(batch, sample=False)["loss"])
+        return model.loss(model(windows, progress), labels)
+    return model.objective(batch, sample=sample)["loss"]
 
 
-def _effective_dtype(model: L.LightningModule) -> torch.dtype:
-    """The dtype the model's matmuls run in (``auto`` resolved; the module path: float32)."""
-    if isinstance(model, Planner):
-        if model.hparams.get("kernel", "modules") != "fused":
-            return torch.float32
-        return torch_dtype(model.hparams.compute_dtype, model.device)
-    return model._kernel()[1]
+@torch.no_grad()
+def _loss(model: L.LightningModule, batch: dict[str, Any]) -> float:
+    return float(_objective(model, batch, sample=False))
 
 
 def _train_flops(model: L.LightningModule, batch: dict[str, Any]) -> float:
     """Matmul FLOPs of one training step on ``batch`` (forward and backward of the loss)."""
     with FlopCounterMode(display=False) as counter:
-        if isinstance(model, Planner):
-            windows, progress, labels = model.boundary_samples(batch["states"])
-            loss = model.loss(model.decide(windows, progress), labels)
-        else:
-            loss = model.objective(batch, sample=True)["loss"]
-        loss.backward()
+        _objective(model, batch, sample=True).backward()
     model.zero_grad(set_to_none=True)
     return float(counter.get_total_flops())
 
@@ -217,7 +206,7 @@ def bench_variant(
         "loss_old": losses["old"],
         "loss_new": losses["new"],
         "gflop_per_demo": flops / 1e9,
-        "dtype": _effective_dtype(model),
+        "dtype": model._kernel()[1],  # auto resolved; the module path runs in float32
     }
     for path in ("old", "new"):
         for stage in ("train", "val"):

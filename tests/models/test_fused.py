@@ -53,7 +53,7 @@ def _model(cls: type, dm: DemoDataModule, seed: int = 0, **options: Any) -> L.Li
 def _loss(model: L.LightningModule, batch: dict[str, Any], sample: bool = False) -> torch.Tensor:
     if isinstance(model, Planner):
         windows, progress, labels = model.boundary_samples(batch["states"])
-        return model.loss(model.decide(windows, progress), labels)
+        return model.loss(model(windows, progress), labels)
     return model.objective(batch, sample=sample)["loss"]
 
 

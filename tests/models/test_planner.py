@@ -78,14 +78,14 @@ def test_progress_input_reaches_every_parameter_and_both_kernels_agree(
     planner = _planner(spec, progress_input=True, kernel=kernel, compute_dtype="float32")
     assert planner.decoder_gru.input_size == 21 + 6
     windows, progress, labels = planner.boundary_samples(torch.randn(2, 70, 21))
-    planner.loss(planner.decide(windows, progress), labels).backward()
+    planner.loss(planner(windows, progress), labels).backward()
     missing = [n for n, p in planner.named_parameters() if p.grad is None or not p.grad.any()]
     assert not missing
     assert planner.decoder_gru.weight_ih_l0.grad[:, 21:].abs().sum() > 0  # the count's columns
     other = _planner(spec, progress_input=True, kernel="modules", compute_dtype="float32")
     other.load_state_dict(planner.state_dict())
     torch.testing.assert_close(
-        other.decide(windows, progress), planner.decide(windows, progress), rtol=1e-5, atol=1e-5
+        other(windows, progress), planner(windows, progress), rtol=1e-5, atol=1e-5
     )
 
 
@@ -118,10 +118,10 @@ def _fit_on_constant_demos(spec: dict, progress_input: bool) -> float:
     optimiser = torch.optim.Adam(planner.parameters(), lr=1e-2)
     for _ in range(150):
         optimiser.zero_grad()
-        planner.loss(planner.decide(windows, progress), labels).backward()
+        planner.loss(planner(windows, progress), labels).backward()
         optimiser.step()
     with torch.no_grad():
-        return (planner.decide(windows, progress).argmax(-1) == labels).float().mean().item()
+        return (planner(windows, progress).argmax(-1) == labels).float().mean().item()
 
 
 def test_only_a_planner_told_what_ran_can_tell_identical_windows_apart(spec: dict) -> None:

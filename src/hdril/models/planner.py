@@ -186,8 +186,8 @@ class Planner(SpecModule):
         return bool(self.hparams.get("progress_input", False))
 
     def forward(self, window: Tensor, progress: Tensor | None = None) -> Tensor:
-        """Logits (B, P + 1) from a window of normalised states (B, H, F) and, with
-        ``progress_input``, the primitives run before it (B, P): how often each ran."""
+        """Logits (B, P + 1) from a window of normalised states (B, H, F) and the primitives run
+        before it (B, P): how often each ran, read only with ``progress_input``."""
         if self.hparams.first_state_only:
             window = window[:, :1]
         last = window[:, -1]
@@ -200,8 +200,8 @@ class Planner(SpecModule):
                 )
             last = torch.cat([last, progress.to(last)], dim=-1)
         x = self.graph(window) if self.graph is not None else window
-        if self.hparams.get("kernel", "modules") == "fused":
-            dtype = torch_dtype(self.hparams.compute_dtype, window.device)
+        kernel, dtype = self._kernel()
+        if kernel == "fused":
             return self._fused(x, last, dtype)
         _, h = self.encoder_gru(x)
         latent = self.encoder_fc(h[-1])
@@ -215,6 +215,13 @@ class Planner(SpecModule):
         ((ih, hh),) = stacked_gru([self.decoder_gru], dtype)
         h = gru_cell(last.unsqueeze(0), latent, ih, hh)
         return stacked_stack([self.decoder_fc], dtype)(h).float().squeeze(0)
+
+    def _kernel(self) -> tuple[DecoderKernel, torch.dtype]:
+        """The network's path and its matmuls' dtype (the module path runs in float32)."""
+        kernel = self.hparams.get("kernel", "modules")
+        if kernel == "modules":
+            return kernel, torch.float32
+        return kernel, torch_dtype(self.hparams.compute_dtype, self.device)
 
     # Checkpoints from before these options were written with the module path in float32.
     LEGACY_HPARAMS: ClassVar[dict[str, Any]] = {
@@ -271,11 +278,6 @@ class Planner(SpecModule):
         device = states.device
         return torch.cat(windows), torch.cat(progress).to(device), torch.cat(labels).to(device)
 
-    def decide(self, windows: Tensor, progress: Tensor) -> Tensor:
-        """Logits of boundary samples; the progress counts are used only if the planner reads
-        them."""
-        return self(windows, progress if self.reads_progress else None)
-
     def loss(self, logits: Tensor, labels: Tensor) -> Tensor:
         if self.hparams.softmax_before_loss:
             return F.cross_entropy(logits.softmax(dim=-1), labels)
@@ -287,7 +289,7 @@ class Planner(SpecModule):
         noise = self.hparams.state_noise
         if noise > 0:
             windows = windows + noise * torch.randn_like(windows)
-        logits = self.decide(windows, progress)
+        logits = self(windows, progress)
         loss = self.loss(logits, labels)
         accuracy = (logits.argmax(dim=-1) == labels).float().mean()
         size = batch["states"].shape[0]
@@ -297,7 +299,7 @@ class Planner(SpecModule):
 
     def _evaluate(self, batch: dict[str, Any], stage: str) -> None:
         windows, progress, labels = self.boundary_samples(batch["states"], batch.get("sequence"))
-        logits = self.decide(windows, progress)
+        logits = self(windows, progress)
         predicted = logits.argmax(dim=-1)
         size = batch["states"].shape[0]
         self.log(f"{stage}/loss", self.loss(logits, labels), batch_size=size, sync_dist=True)

@@ -2,10 +2,11 @@
 
     python docs/results/runs/table_lift_turn-fair-2026-12-17/orders.py EVAL_DIR [EVAL_DIR ...]
 
-Per evaluation: open-loop and re-planned successes, the re-planned starts that ran another order
-than their own, those that ran some primitive more than once (a loop), and how many of the
-re-planned failures were such repeats, and how many rollouts the projection's segment guard
-(``max_segments``, twice the task's primitives) stopped: a planner that never said "done".
+Per evaluation: open-loop and re-planned successes; among the re-planned rollouts, those that
+ran another order than their start's, those that ran some primitive more than once (a loop), the
+failures among those, and those the projection's segment guard stopped (``max_segments``,
+whose default is twice the task's primitives; it is not recorded in evaluation.json): a planner
+that never said "done".
 """
 
 from __future__ import annotations
