@@ -97,9 +97,19 @@ def study(tmp_path: Path) -> Path:
     return fabricate_study(tmp_path)
 
 
-def fit_tiny(name: str, train: Path, test: Path, runs: Path, task: str, epochs: int) -> Path:
-    """A seconds-long ``hdril fit`` of the task's ``conf/<family>/<name>.yaml`` at hidden 16: a
-    real, poor checkpoint. Returns its best checkpoint (under ``runs/<task>/<name>/seed0``)."""
+def fit_tiny(
+    name: str,
+    train: Path,
+    test: Path,
+    runs: Path,
+    task: str,
+    epochs: int,
+    extra: tuple[str, ...] = (),
+    run_name: str = "seed0",
+) -> Path:
+    """A seconds-long ``hdril fit`` of the task's ``conf/<family>/<name>.yaml`` at hidden 16 (and
+    ``extra`` arguments): a real, poor checkpoint. Returns its best checkpoint (under
+    ``runs/<task>/<name>/<run_name>``)."""
     from hdril.sim.tasks import task_class
     from hdril.training import main as lightning
 
@@ -110,7 +120,7 @@ def fit_tiny(name: str, train: Path, test: Path, runs: Path, task: str, epochs: 
         "-c", str(root / "conf/scale/small.yaml"),
         "--model.init_args.hidden_size", "16", "--trainer.max_epochs", str(epochs),
         "--data.train_path", str(train), "--data.test_path", str(test),
-        "--data.batch_size", "4", "--run_root", str(runs),
+        "--data.batch_size", "4", "--run_root", str(runs), "--run_name", run_name, *extra,
     ]  # fmt: skip
     assert lightning(args) == 0
-    return runs / task / name / "seed0" / "checkpoints" / "best.ckpt"
+    return runs / task / name / run_name / "checkpoints" / "best.ckpt"

@@ -103,7 +103,9 @@ def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatc
         tune=4, tune_budget="00:00:02:00",
     )  # fmt: skip
     bare = ReproduceRequest("table_lift", "small", tmp_path / "o", baselines=())
-    pushed = ReproduceRequest("table_lift_wide", "small", tmp_path / "w", pushes=3)
+    pushed = ReproduceRequest(
+        "table_lift_wide", "small", tmp_path / "w", pushes=3, progress_planner=True
+    )
     seen: list[ReproduceRequest] = []
     monkeypatch.setattr(reproduce.Reproduction, "run", lambda self: seen.append(self.request))
     for made in (request, bare, pushed):
@@ -445,3 +447,44 @@ def test_several_orders_add_the_nearest_order_rows(tmp_path: Path) -> None:
     one_order = Reproduction(dataclasses.replace(request, task="table_lift_wide"))
     assert one_order.choosers == () and "nearest_order" not in dict(one_order.fits())
     assert not any("declared" in d for d, *_ in one_order.evaluation_units())
+
+
+def test_progress_planner_is_a_second_planner_with_the_planners_budget(tmp_path: Path) -> None:
+    """--progress-planner: per seed one more planner fit, told what ran, trained like the
+    planner (recipe, step budget, seed) into planner/seed<N>-progress, and HDR-IL's row again."""
+    request = ReproduceRequest(
+        "table_lift_turn", "paper", tmp_path, conf_dir=CONF, seeds=(0, 1),
+        variants=("resint_multi",), baselines=(), steps={"planner": 77}, pushes=3,
+        progress_planner=True,
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    fits = run.fits()
+    for seed in (0, 1):
+        assert fits.index(("planner+progress", seed)) == fits.index(("planner", seed)) + 1
+        told, plain = run.fit_args("planner+progress", seed), run.fit_args("planner", seed)
+        assert told[told.index("--model.init_args.progress_input") + 1] == "true"
+        assert told[told.index("--trainer.max_steps") + 1] == "77"  # the planner's budget
+        assert told[told.index("--run_name") + 1] == f"seed{seed}-progress"
+        assert told[told.index("--seed_everything") + 1] == str(seed)
+        assert "--model.init_args.progress_input" not in plain
+        assert [a for a in told if a not in ("--model.init_args.progress_input", "true")] == [
+            a if a != f"seed{seed}" else f"seed{seed}-progress" for a in plain
+        ], "the same command as the planner's but for the option and the run name"
+        assert run.run_dir("planner+progress", seed) == run.run_dir("planner", seed).with_name(
+            f"seed{seed}-progress"
+        )
+    units = {d: (args, row, seed) for d, args, row, seed in run.evaluation_units()}
+    for seed in (0, 1):
+        for suffix, row in (("", "hdr_il+progress"), ("-pushed", "hdr_il+progress-pushed")):
+            args, found_row, found_seed = units[f"hdr_il+progress-seed{seed}{suffix}"]
+            assert (found_row, found_seed) == (row, seed)
+            assert args[args.index("--planner") + 1] == str(
+                run_dirs.checkpoint(run.run_dir("planner+progress", seed))
+            )
+            assert args[args.index("--ckpt") + 1] == str(
+                run_dirs.checkpoint(run.run_dir("resint_multi", seed))
+            )
+    assert "--progress-planner" in request.command_line()
+    without = Reproduction(dataclasses.replace(request, progress_planner=False))
+    assert not any(name == "planner+progress" for name, _ in without.fits())
+    assert not any("progress" in d for d, *_ in without.evaluation_units())

@@ -374,6 +374,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         tune_workers=args.tune_workers,
         pushes=args.pushes,
         recipes=Path(args.recipes) if args.recipes else None,
+        progress_planner=args.progress_planner,
         budgets=budgets,
         steps=steps,
         seeds=tuple(args.seeds) if args.seeds is not None else None,
@@ -728,6 +729,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SEED",
         help="evaluate every row a second time with the task's pushes drawn from SEED "
         "(hdril evaluate --pushes); rows and directories gain -pushed",
+    )
+    rp.add_argument(
+        "--progress-planner",
+        action="store_true",
+        help="also train each seed's planner with progress_input (told the primitives run so "
+        "far; same recipe and budget) into planner/seed<N>-progress, and evaluate HDR-IL again "
+        "with it (rows hdr_il+progress)",
     )
     rp.set_defaults(func=cmd_reproduce)
     return parser

@@ -62,6 +62,11 @@ from hdril.sim.tasks import task_class
 # HDR-IL's row again on a task of several orders, its planner kept to the declared ones
 # (hdril evaluate --planner-orders declared)
 HDR_IL_DECLARED = f"{HDR_IL}+declared_orders"
+# ``--progress-planner``: the planner trained a second time with ``progress_input`` (told the
+# primitives run so far), in ``planner/seed<N>-progress``, and HDR-IL's row again with it
+PROGRESS = "progress"
+PROGRESS_PLANNER = f"{PLANNER}+{PROGRESS}"
+HDR_IL_PROGRESS = f"{HDR_IL}+{PROGRESS}"
 PUSHED = "-pushed"  # suffix of an evaluation's directory and row under ``--pushes``
 TUNED_FAMILIES = ("single", "multi", PLANNER)  # learned families, each with its own recipe
 
@@ -144,6 +149,7 @@ class ReproduceRequest:
     tune_workers: int | None = None  # parallel trials of a study; None: ``jobs``
     pushes: int | None = None  # push seed: every row evaluated a second time under pushes
     recipes: Path | None = None  # another run's tuned/ folder: its recipes instead of tuning
+    progress_planner: bool = False  # also a planner with progress_input, and HDR-IL's row with it
 
     @property
     def train_seeds(self) -> tuple[int, ...]:
@@ -181,6 +187,8 @@ class ReproduceRequest:
             args += ["--pushes", str(self.pushes)]
         if self.recipes is not None:
             args += ["--recipes", str(self.recipes)]
+        if self.progress_planner:
+            args.append("--progress-planner")
         return shlex.join(args)
 
     def check(self) -> None:
@@ -293,6 +301,17 @@ def available_baselines(conf_dir: Path, task: str, wanted: tuple[str, ...] | Non
     return list(wanted)
 
 
+def _model(name: str) -> str:
+    """The catalogue model a fit of ``name`` trains (the progress planner is a planner)."""
+    return PLANNER if name == PROGRESS_PLANNER else name
+
+
+def _run_name(name: str, seed: int) -> str:
+    """``seed<N>``, and ``seed<N>-progress`` for the progress planner beside the planner's."""
+    base = run_dirs.seed_name(seed)
+    return f"{base}-{PROGRESS}" if name == PROGRESS_PLANNER else base
+
+
 def _hdril(*args: str) -> list[str]:
     return [sys.executable, "-m", "hdril.cli", *args]
 
@@ -358,7 +377,8 @@ class Reproduction:
         hdr_il = _hdr_il_parts()
         dynamics = [n for n in hdr_il if n != PLANNER and n in self.variants]
         others = [n for n in self.variants if n not in hdr_il]
-        return [*dynamics, *others[:1], PLANNER, *others[1:]]
+        planners = [PLANNER, PROGRESS_PLANNER] if self.request.progress_planner else [PLANNER]
+        return [*dynamics, *others[:1], *planners, *others[1:]]
 
     # -- data --------------------------------------------------------------------------------
     def generate(self) -> None:
@@ -393,7 +413,7 @@ class Reproduction:
         return found
 
     def family_of(self, name: str) -> str | None:
-        row = entry(name)
+        row = entry(_model(name))
         return row.family if row is not None and row.family in TUNED_FAMILIES else None
 
     def tuned_config(self, family: str) -> Path:
@@ -485,28 +505,32 @@ class Reproduction:
         """
         req = self.request
         seed = req.seed if seed is None or self.is_baseline(name) else seed
-        args = ["-c", str(self.conf / self.conf_task / f"{name}.yaml")]
+        model = _model(name)
+        args = ["-c", str(self.conf / self.conf_task / f"{model}.yaml")]
         extra = list(req.extra_fit_args)
         if self.is_baseline(name):
             extra = [a for a in extra if not a.startswith("--model")]
         else:
-            profile = self.scale.planner_profile if name == PLANNER else self.scale.profile
+            profile = self.scale.planner_profile if model == PLANNER else self.scale.profile
             args += ["-c", str(self.conf / profile)]
             family = self.family_of(name)
             if (req.tune is not None or req.recipes is not None) and family is not None:
                 args += ["-c", str(self.tuned_config(family))]
+            # the progress planner gets the planner's budget: the two differ in one input only
             budget = (
-                req.budgets.get(name) or self.scale.budgets.get(name) or self.scale.default_budget
+                req.budgets.get(model) or self.scale.budgets.get(model) or self.scale.default_budget
             )
-            if name in req.steps:  # e.g. the step count another machine's timed fit reached
-                args += ["--trainer.max_steps", str(req.steps[name]), "--trainer.max_time", "null"]
+            if model in req.steps:  # e.g. the step count another machine's timed fit reached
+                args += ["--trainer.max_steps", str(req.steps[model]), "--trainer.max_time", "null"]
             elif budget:
                 args += ["--trainer.max_time", budget]
+        if name == PROGRESS_PLANNER:
+            args += ["--model.init_args.progress_input", "true"]
         args += [
             "--data.train_path", str(self.train_path),
             "--data.test_path", str(self.test_path),
             "--run_root", str(self.out / "runs"),
-            "--run_name", run_dirs.seed_name(seed),
+            "--run_name", _run_name(name, seed),
             "--seed_everything", str(seed),
             *extra,
         ]  # fmt: skip
@@ -515,7 +539,7 @@ class Reproduction:
     def run_dir(self, name: str, seed: int | None = None) -> Path:
         seed = self.request.seed if seed is None or self.is_baseline(name) else seed
         return run_dirs.training_run(
-            self.out / "runs", self.request.task, name, run_dirs.seed_name(seed)
+            self.out / "runs", self.request.task, _model(name), _run_name(name, seed)
         )
 
     def fits(self) -> list[tuple[str, int]]:
@@ -619,6 +643,10 @@ class Reproduction:
             if self.several_orders:  # the planner kept to the declared orders, beside its own
                 declared = [*hdr_il, "--planner-orders", "declared", *common(seed)]
                 units.append((HDR_IL_DECLARED + suffix, declared, HDR_IL_DECLARED, seed))
+            if req.progress_planner:
+                told = ["--ckpt", best(dynamics, seed), "--planner", best(PROGRESS_PLANNER, seed)]
+                units.append((HDR_IL_PROGRESS + suffix, [*told, *common(seed)], HDR_IL_PROGRESS,
+                              seed))  # fmt: skip
             units += [
                 (name + suffix, ["--ckpt", best(name, seed), *common(seed)], name, seed)
                 for name in self.variants

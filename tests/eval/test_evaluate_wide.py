@@ -52,6 +52,10 @@ def test_hdr_il_and_the_baselines_on_two_primitive_orders(tmp_path: Path) -> Non
     test = make_dataset(tmp_path / "test.h5", task, "test", 3)
     runs = tmp_path / "runs"
     checkpoints = {name: fit_tiny(name, train, test, runs, task, 2) for name in NAMES}
+    told = ("--model.init_args.progress_input", "true")
+    checkpoints["planner_progress"] = fit_tiny(
+        "planner", train, test, runs, task, 2, extra=told, run_name="seed0-progress"
+    )
     args = ["fit", "-c", str(ROOT / "conf/table_lift/ridge_multi.yaml"), "--run_root", str(runs)]
     args += ["--data.train_path", str(train), "--data.test_path", str(test)]
     assert lightning([*args, "--data.val_fraction", "0.5"]) == 0  # both orders validated
@@ -69,10 +73,12 @@ def test_hdr_il_and_the_baselines_on_two_primitive_orders(tmp_path: Path) -> Non
                 "--planner",
             ],
         ),
+        ("hdr_il_progress", ["--ckpt", str(checkpoints["resint_multi"]), "--planner"]),
         ("gru_gru", ["--ckpt"]),
         ("ridge_multi", ["--ckpt"]),
     ):
-        ckpt = checkpoints["planner" if name.startswith("hdr_il") else name]
+        planner = "planner_progress" if name == "hdr_il_progress" else "planner"
+        ckpt = checkpoints[planner if name.startswith("hdr_il") else name]
         out = tmp_path / name
         args = ["evaluate", "--task", task, *extra, str(ckpt), "--test", str(test)]
         assert hdril([*args, "--samples", "1", "--out", str(out), "--quiet"]) == 0
@@ -95,6 +101,9 @@ def test_hdr_il_and_the_baselines_on_two_primitive_orders(tmp_path: Path) -> Non
     orders = [o["order"].split(" > ") for o in declared["primitive_orders"]]
     for rollout in declared["rollouts"]:
         assert rollout["sequence"] in orders and rollout["replanned_sequence"] in orders
+    told = outcomes["hdr_il_progress"]  # its rows say the planner was told what ran
+    assert told["label"] == "HDR-IL (planner told what ran)" and hdr_il["label"] == "HDR-IL"
+    assert told["planner_run"].endswith("seed0-progress") and told["order_source"] == "planner"
     for result in outcomes.values():
         errors = result["errors_by_primitive"]
         assert errors["names"][1] == "turn" and np.isfinite(errors["mean_cm"]).all()

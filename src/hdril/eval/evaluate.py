@@ -419,6 +419,8 @@ def record(
     }
     pushes = None
     notes = [] if request.planner_orders == "free" else [f"{request.planner_orders} orders"]
+    if getattr(planner, "reads_progress", False):
+        notes.insert(0, "planner told what ran")
     if request.pushes is not None:
         rule = dataclasses.asdict(push_rule_of(p.meta))
         pushes = {"seed": request.pushes, "rule": rule}
