@@ -488,3 +488,15 @@ def test_progress_planner_is_a_second_planner_with_the_planners_budget(tmp_path:
     without = Reproduction(dataclasses.replace(request, progress_planner=False))
     assert not any(name == "planner+progress" for name, _ in without.fits())
     assert not any("progress" in d for d, *_ in without.evaluation_units())
+
+
+def test_demo_scale_gives_the_single_family_its_own_overlay(tmp_path: Path) -> None:
+    """--scale demo: GRU-GRU gets conf/scale/demo_single.yaml after the demo profile (the
+    paper's decoder input); the Multi variants and the planner do not."""
+    run = Reproduction(ReproduceRequest("table_lift", "demo", tmp_path, conf_dir=CONF))
+    single = str(CONF / "scale/demo_single.yaml")
+    gru = run.fit_args("gru_gru")
+    assert gru.index(single) == gru.index(str(CONF / "scale/demo.yaml")) + 2
+    assert single not in run.fit_args("resint_multi") and single not in run.fit_args("planner")
+    overlay = yaml.safe_load((CONF / "scale/demo_single.yaml").read_text())
+    assert overlay == {"model": {"init_args": {"decoder_input": "gru_output"}}}

@@ -86,6 +86,8 @@ class Scale:
     test_demos: dict[str, int]
     profile: str  # overlay of the dynamics variants' configs
     planner_profile: str  # overlay of the planner's config
+    # family -> an overlay laid after ``profile`` on that family's fits only (before its recipe)
+    family_profiles: dict[str, str] = field(default_factory=dict)
     budgets: dict[str, str] = field(default_factory=dict)  # name -> trainer.max_time
     default_budget: str | None = None
     tune_budget: str = "00:00:01:00"  # trainer.max_time of one ``--tune`` trial
@@ -104,6 +106,8 @@ SCALES = {
         {"table_lift": 20, "peg_in_hole": 10},
         "scale/demo.yaml",
         "scale/demo_planner.yaml",
+        # the single family's decoder reads the GRU's output, as its recipe study chose
+        family_profiles={"single": "scale/demo_single.yaml"},
         # 1,000 steps per model (conf/scale/demo.yaml); the times are caps for a busy machine,
         # loose enough that a slow idle one still runs all the steps (GRU-GRU: 315 s for 775
         # steps on an AVX2-only CPU, where a 5-minute cap stopped it)
@@ -514,6 +518,8 @@ class Reproduction:
             profile = self.scale.planner_profile if model == PLANNER else self.scale.profile
             args += ["-c", str(self.conf / profile)]
             family = self.family_of(name)
+            if family in self.scale.family_profiles:
+                args += ["-c", str(self.conf / self.scale.family_profiles[family])]
             if (req.tune is not None or req.recipes is not None) and family is not None:
                 args += ["-c", str(self.tuned_config(family))]
             # the progress planner gets the planner's budget: the two differ in one input only
