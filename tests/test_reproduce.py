@@ -500,3 +500,72 @@ def test_demo_scale_gives_the_single_family_its_own_overlay(tmp_path: Path) -> N
     assert single not in run.fit_args("resint_multi") and single not in run.fit_args("planner")
     overlay = yaml.safe_load((CONF / "scale/demo_single.yaml").read_text())
     assert overlay == {"model": {"init_args": {"decoder_input": "gru_output"}}}
+
+
+def _overlap_run(tmp_path: Path, jobs: int) -> Reproduction:
+    request = ReproduceRequest(
+        "table_lift", "small", tmp_path, conf_dir=CONF, jobs=jobs,
+        variants=("resint_multi", "gru_gru"), baselines=("ridge",),
+    )  # fmt: skip
+    return Reproduction(request, say=lambda _: None)
+
+
+def test_evaluations_start_as_their_fits_end_beside_the_fits_still_training(
+    tmp_path: Path,
+) -> None:
+    """--jobs 2: ResInt Multi's row is evaluated while GRU-GRU still trains; no evaluation
+    starts before every fit it reads has ended; the records come back in unit order."""
+    import threading
+    import time
+
+    run = _overlap_run(tmp_path, jobs=2)
+    lock, events = threading.Lock(), []
+    resint_evaluated = threading.Event()
+
+    def log(what: str) -> None:
+        with lock:
+            events.append((time.perf_counter(), what))
+
+    def fit(name: str, threads: int, seed: int | None = None) -> None:
+        log(f"fit {name} start")
+        if name == "gru_gru":  # the long fit: ends only once another slot evaluated a row
+            log(f"overlapped {resint_evaluated.wait(timeout=20)}")
+        log(f"fit {name} end")
+
+    def evaluate(unit: tuple) -> tuple:
+        log(f"eval {unit[0]} start")
+        if unit[0] == "resint_multi":
+            resint_evaluated.set()
+        return unit[2], unit[3], unit[0]
+
+    run._fit = fit  # type: ignore[method-assign]
+    run._evaluate_unit = evaluate  # type: ignore[method-assign]
+    records = run.train_and_evaluate()
+    assert [r[2] for r in records] == [u[0] for u in run.evaluation_units()]
+    what = [w for _, w in sorted(events)]
+    assert "overlapped True" in what, "ResInt Multi's evaluation waited for GRU-GRU's fit"
+    reads = {
+        "hdr_il": ("resint_multi", "planner"),
+        "resint_multi": ("resint_multi",),
+        "gru_gru": ("gru_gru",),
+        "ridge": ("ridge",),
+    }
+    for row, fits in reads.items():
+        for name in fits:
+            assert what.index(f"fit {name} end") < what.index(f"eval {row} start"), (row, name)
+    assert what.index("eval resint_multi start") < what.index("fit gru_gru end")
+
+
+def test_a_failed_fit_is_reported_and_its_evaluations_never_run(tmp_path: Path) -> None:
+    run = _overlap_run(tmp_path, jobs=2)
+    evaluated: list[str] = []
+
+    def fit(name: str, threads: int, seed: int | None = None) -> None:
+        if name == "planner":
+            raise HdrilError("command failed (1); see logs/fit_planner.log")
+
+    run._fit = fit  # type: ignore[method-assign]
+    run._evaluate_unit = lambda unit: evaluated.append(unit[0])  # type: ignore[method-assign]
+    with pytest.raises(HdrilError, match=r"fit_planner\.log"):
+        run.train_and_evaluate()
+    assert "hdr_il" not in evaluated, "HDR-IL reads the planner that failed"

@@ -22,6 +22,8 @@ Scales: ``small`` (a few dozen demos, small networks, minutes: tests of the whol
 2-core CPU) and
 ``paper`` (the paper's 2,500 / 4,700 training demos and 127 / 281 test starts, Table 1 sizes;
 hours).
+Fits and evaluations share the ``--jobs`` slots: an evaluation starts once the fits it reads
+have ended, so evaluations overlap a long fit instead of waiting for every fit.
 Everything is resumable: finished data files, trained runs (their ``last.ckpt``) and finished
 evaluations are kept and reused when the same command runs again.
 """
@@ -36,9 +38,10 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from hdril import run_dirs
 from hdril.errors import HdrilError
@@ -334,6 +337,50 @@ def _run(cmd: list[str], log: Path, threads: int) -> None:
         raise HdrilError(f"command failed ({code}); see {log}:\n  " + "\n  ".join(tail))
 
 
+def _after(pool: ThreadPoolExecutor, deps: list[Future], fn: Callable, *args: Any) -> Future:
+    """A future of ``fn(*args)``, submitted to ``pool`` once every future in ``deps`` has ended
+    (at once without any); it fails with the first dependency's error instead of running."""
+    result: Future = Future()
+    remaining = [len(deps)]
+    lock = threading.Lock()
+
+    def start() -> None:
+        try:
+            inner = pool.submit(fn, *args)
+        except RuntimeError as exc:  # the pool is shutting down: an earlier step failed
+            result.set_exception(HdrilError(f"not started: {exc}"))
+            return
+        inner.add_done_callback(_copy_outcome(result))
+
+    def on_dependency(_: Future) -> None:
+        with lock:
+            remaining[0] -= 1
+            if remaining[0]:
+                return
+        failed = [d.exception() for d in deps if d.exception() is not None]
+        if failed:
+            result.set_exception(failed[0])  # type: ignore[arg-type]
+        else:
+            start()
+
+    if not deps:
+        start()
+    for dep in deps:
+        dep.add_done_callback(on_dependency)
+    return result
+
+
+def _copy_outcome(target: Future) -> Callable[[Future], None]:
+    def copy(source: Future) -> None:
+        error = source.exception()
+        if error is not None:
+            target.set_exception(error)
+        else:
+            target.set_result(source.result())
+
+    return copy
+
+
 StepFn = Callable[[int, int, str], None]  # steps done, steps in all, the step just finished
 
 
@@ -594,7 +641,8 @@ class Reproduction:
         pending = self.pending_checkpoints() if pending is None else pending
         return str(run_dirs.checkpoint(self.run_dir(name, seed))) in pending
 
-    def train(self) -> None:
+    def _needed_fits(self) -> list[tuple[str, int]]:
+        """The fits still to run (each fit's command recorded; skipped ones counted done)."""
         fits = self.fits()
         for name, seed in fits:
             self.commands.append(shlex.join(["hdril", "fit", *self.fit_args(name, seed)]))
@@ -605,12 +653,49 @@ class Reproduction:
                 "is recorded)"
             )
             self._done(f"fit {name}")
-        fits = [f for f in fits if self.needed(*f, pending)]
+        return [f for f in fits if self.needed(*f, pending)]
+
+    def train(self) -> None:
+        """Every needed fit, ``--jobs`` at a time (no evaluation)."""
+        fits = self._needed_fits()
         jobs = max(1, min(self.request.jobs, len(fits)))
         threads = max(1, (os.cpu_count() or 1) // jobs)
         with ThreadPoolExecutor(jobs) as pool:
             for future in [pool.submit(self._fit, n, threads, seed) for n, seed in fits]:
                 future.result()
+
+    def train_and_evaluate(self) -> list[tuple[str, int | None, results.EvalRun]]:
+        """Every needed fit and every evaluation in ``--jobs`` slots, each evaluation as soon
+        as the fits whose checkpoints it reads have ended: a slot freed by a short fit
+        evaluates what is ready while a long one still trains. Fits are queued first, so no
+        evaluation delays a fit. (row, training seed, record) of each evaluation, in
+        ``evaluation_units`` order.
+
+        An evaluation beside a fit shares the machine with it as another fit would; under time
+        budgets the fair protocol's one model at a time is ``--jobs 1``, where nothing overlaps.
+        """
+        fits = self._needed_fits()
+        units = self.evaluation_units()
+        for unit in units:
+            self.commands.append(shlex.join(["hdril", *self._evaluate_command(unit)[3:]]))
+        todo = [u for u in units if not results.is_evaluation_dir(self.out / "eval" / u[0])]
+        jobs = max(1, min(self.request.jobs, len(fits) + len(todo)))
+        threads = max(1, (os.cpu_count() or 1) // jobs)
+        fit_of_checkpoint = {str(run_dirs.checkpoint(self.run_dir(*f))): f for f in fits}
+        with ThreadPoolExecutor(jobs) as pool:
+            trained = {f: pool.submit(self._fit, f[0], threads, f[1]) for f in fits}
+            evaluated = [
+                _after(
+                    pool,
+                    [trained[fit_of_checkpoint[a]] for a in unit[1] if a in fit_of_checkpoint],
+                    self._evaluate_unit,
+                    unit,
+                )
+                for unit in units
+            ]
+            for future in trained.values():
+                future.result()  # a failed fit is reported as such, not by its evaluations
+            return [future.result() for future in evaluated]
 
     # -- evaluation ----------------------------------------------------------------------------
     def evaluations(self) -> list[tuple[str, list[str]]]:
@@ -683,20 +768,30 @@ class Reproduction:
     def evaluate(self) -> list[results.EvalRun]:
         return [run for _, _, run in self.evaluate_units()]
 
+    def _evaluate_command(self, unit: tuple[str, list[str], str, int | None]) -> list[str]:
+        name, args, _, _ = unit
+        out = self.out / "eval" / name
+        return _hdril("evaluate", "--task", self.request.task, *args, "--out", str(out))
+
+    def _evaluate_unit(
+        self, unit: tuple[str, list[str], str, int | None]
+    ) -> tuple[str, int | None, results.EvalRun]:
+        """Run one evaluation unless it is recorded; (row, training seed, its record)."""
+        name, _, row, seed = unit
+        out = self.out / "eval" / name
+        if not results.is_evaluation_dir(out):
+            self.say(f"evaluate: {name} ...")
+            threads = max(1, (os.cpu_count() or 1) // self.request.workers)
+            _run(self._evaluate_command(unit), self.out / "logs" / f"evaluate_{name}.log", threads)
+        self._done(f"evaluate {name}")
+        return row, seed, results.load_run(out)
+
     def evaluate_units(self) -> list[tuple[str, int | None, results.EvalRun]]:
-        """Run (or reuse) every evaluation; (row, training seed, its record) of each."""
-        out_units = []
-        for name, args, row, seed in self.evaluation_units():
-            out = self.out / "eval" / name
-            cmd = _hdril("evaluate", "--task", self.request.task, *args, "--out", str(out))
-            self.commands.append(shlex.join(["hdril", *cmd[3:]]))
-            if not results.is_evaluation_dir(out):
-                self.say(f"evaluate: {name} ...")
-                threads = max(1, (os.cpu_count() or 1) // self.request.workers)
-                _run(cmd, self.out / "logs" / f"evaluate_{name}.log", threads)
-            out_units.append((row, seed, results.load_run(out)))
-            self._done(f"evaluate {name}")
-        return out_units
+        """Run (or reuse) every evaluation, one after another; (row, training seed, record)."""
+        units = self.evaluation_units()
+        for unit in units:
+            self.commands.append(shlex.join(["hdril", *self._evaluate_command(unit)[3:]]))
+        return [self._evaluate_unit(unit) for unit in units]
 
     # -- all ---------------------------------------------------------------------------------
     def run(self) -> Path:
@@ -704,8 +799,7 @@ class Reproduction:
         self.out.mkdir(parents=True, exist_ok=True)
         self.generate()
         self.tune()
-        self.train()
-        units = self.evaluate_units()
+        units = self.train_and_evaluate()
         from hdril.eval.seeds import SeedResult, aggregate, seed_table
 
         req = self.request
