@@ -3,7 +3,9 @@
 For each variant config (``conf/<task>/<variant>.yaml``, Table 1 sizes) it builds two models of
 the same weights: the **reference** path (``decoder_kernel: modules``, ``compute_dtype:
 float32``, Multi sub-models one after another; the planner's ``kernel: modules``) and the
-**new** path (the config as shipped, or with ``--new KEY=VALUE`` overrides). On the same data, batch
+**new** path (the config as shipped, or with ``--new KEY=VALUE`` overrides; ``--old KEY=VALUE``
+replaces the reference path by the config with those options, e.g. two decoder inputs at the
+demo's hidden size, whose losses then need not agree). On the same data, batch
 size and threads, it runs Lightning ``fit`` for a few batches per path, the two paths interleaved
 ``--repeats`` times so that load from other processes hits both alike, and reports medians:
 
@@ -94,12 +96,12 @@ def _model_class(path: str) -> type[L.LightningModule]:
     return getattr(__import__(module, fromlist=[name]), name)
 
 
-def _parse_overrides(items: list[str]) -> dict[str, Any]:
+def _parse_overrides(items: list[str], option: str = "--new") -> dict[str, Any]:
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep:
-            raise SystemExit(f"--new takes KEY=VALUE, got {item!r}")
+            raise SystemExit(f"{option} takes KEY=VALUE, got {item!r}")
         out[key] = yaml.safe_load(value)
     return out
 
@@ -174,11 +176,14 @@ def bench_variant(
     batch_size: int,
     repeats: int,
     new: dict[str, Any],
+    old: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     config = yaml.safe_load((ROOT / "conf" / task / f"{variant}.yaml").read_text())
     cls = _model_class(config["model"]["class_path"])
     init = dict(config["model"].get("init_args", {}))
     reference = PLANNER_REFERENCE if issubclass(cls, Planner) else REFERENCE
+    if old is not None:  # --old: the config with these options instead of the reference path
+        reference = old
     windows = config["data"].get("windows", "demo")
     clip = (config.get("trainer") or {}).get("gradient_clip_val")
     dm = DemoDataModule(data, windows=windows, batch_size=batch_size, val_fraction=0.1)
@@ -238,15 +243,25 @@ def main() -> None:
         metavar="KEY=VALUE",
         help="model options of the new path (default: the config as shipped)",
     )
+    parser.add_argument(
+        "--old",
+        nargs="*",
+        metavar="KEY=VALUE",
+        help="model options of the old path instead of the reference path (the config as "
+        "shipped with these), e.g. to compare two settings of one option",
+    )
     args = parser.parse_args()
     new = _parse_overrides(args.new)
+    old = None if args.old is None else _parse_overrides(args.old, "--old")
     torch.set_num_threads(args.threads)
     load = os.getloadavg()
     print(
         f"# {args.task}, batch {args.batch_size}, {args.warmup} untimed + {args.batches} timed "
         f"batches x {args.repeats} "
         f"interleaved runs per path (median), {args.threads} thread(s), {os.cpu_count()} CPUs; "
-        f"new path: {new or 'config as shipped'}; load average {load[0]:.1f} / {load[1]:.1f}"
+        f"new path: {new or 'config as shipped'}; "
+        f"old path: {'the reference' if old is None else old or 'config as shipped'}; "
+        f"load average {load[0]:.1f} / {load[1]:.1f}"
     )
     peaks = {
         dtype: max(matmul_gflops(b, dtype, calls=50, repeats=5) for b in args.peak_batches)
@@ -273,6 +288,7 @@ def main() -> None:
             args.batch_size,
             args.repeats,
             new,
+            old,
         )
         diff = abs(r["loss_new"] - r["loss_old"]) / max(abs(r["loss_old"]), 1e-12)
         dtype = r["dtype"]

@@ -18,8 +18,8 @@ over seeds of every figure to the comparison (``hdril.eval.seeds``), per-seed va
 
 Scales: ``small`` (a few dozen demos, small networks, minutes: tests of the whole pipeline),
 ``demo`` (what ``make demo`` shows: 800 table-lift demos, hidden 128, the paper-scale recipe,
-1,000 optimiser steps per model, enough for HDR-IL to work; under ten minutes in all on an idle
-2-core CPU) and
+1,500 optimiser steps per dynamics model and 400 for the planner; about ten minutes in all on an
+idle 2-core CPU) and
 ``paper`` (the paper's 2,500 / 4,700 training demos and 127 / 281 test starts, Table 1 sizes;
 hours).
 Fits and evaluations share the ``--jobs`` slots: an evaluation starts once the fits it reads
@@ -111,10 +111,11 @@ SCALES = {
         "scale/demo_planner.yaml",
         # the single family's decoder reads the GRU's output, as its recipe study chose
         family_profiles={"single": "scale/demo_single.yaml"},
-        # 1,000 steps per model (conf/scale/demo.yaml); the times are caps for a busy machine,
-        # loose enough that a slow idle one still runs all the steps (GRU-GRU: 315 s for 775
-        # steps on an AVX2-only CPU, where a 5-minute cap stopped it)
-        budgets={PLANNER: "00:00:00:40"},
+        # 1,500 steps per dynamics model (conf/scale/demo.yaml), 400 for the planner
+        # (demo_planner.yaml); the times are caps for a busy machine, loose enough that a slow
+        # idle one still runs all the steps (GRU-GRU: 315 s for 775 steps on an AVX2-only CPU,
+        # where a 5-minute cap stopped it)
+        budgets={PLANNER: "00:00:03:00"},
         default_budget="00:00:15:00",
         tune_budget="00:00:01:00",
     ),
