@@ -766,9 +766,6 @@ class Reproduction:
             units += [(d + PUSHED, [*a, *push], row + PUSHED, s) for d, a, row, s in units]
         return units
 
-    def evaluate(self) -> list[results.EvalRun]:
-        return [run for _, _, run in self.evaluate_units()]
-
     def _evaluate_command(self, unit: tuple[str, list[str], str, int | None]) -> list[str]:
         name, args, _, _ = unit
         out = self.out / "eval" / name
@@ -786,13 +783,6 @@ class Reproduction:
             _run(self._evaluate_command(unit), self.out / "logs" / f"evaluate_{name}.log", threads)
         self._done(f"evaluate {name}")
         return row, seed, results.load_run(out)
-
-    def evaluate_units(self) -> list[tuple[str, int | None, results.EvalRun]]:
-        """Run (or reuse) every evaluation, one after another; (row, training seed, record)."""
-        units = self.evaluation_units()
-        for unit in units:
-            self.commands.append(shlex.join(["hdril", *self._evaluate_command(unit)[3:]]))
-        return [self._evaluate_unit(unit) for unit in units]
 
     # -- all ---------------------------------------------------------------------------------
     def run(self) -> Path:
