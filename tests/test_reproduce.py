@@ -283,11 +283,12 @@ def test_fits_whose_evaluations_are_recorded_are_not_repeated(tmp_path: Path) ->
     run = Reproduction(request, say=lambda _: None)
     fitted: list[tuple[str, int | None]] = []
     run._fit = lambda name, threads, seed=None: fitted.append((name, seed))  # type: ignore[method-assign]
+    run._evaluate_unit = lambda unit: None  # type: ignore[method-assign]
     for name, _, _, seed in run.evaluation_units():
         if seed == 0:
             (tmp_path / "eval" / name).mkdir(parents=True)
             (tmp_path / "eval" / name / "evaluation.json").write_text("{}")
-    run.train()
+    run.train_and_evaluate()
     assert sorted(fitted) == [("gru_gru", 1), ("planner", 1), ("resint_multi", 1), ("ridge", 0)]
     # every fit stays in the recorded commands; each skipped one counts as a finished step
     assert sum(" fit " in f" {c} " for c in run.commands) == 7
@@ -307,7 +308,6 @@ def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeyp
     )  # fmt: skip
     run = Reproduction(request, say=lambda _: None)
     monkeypatch.setattr(run, "generate", lambda: None)
-    monkeypatch.setattr(run, "train", lambda: None)
     for k, (name, _, row, _seed) in enumerate(run.evaluation_units()):
         out = tmp_path / "eval" / name
         out.mkdir(parents=True)

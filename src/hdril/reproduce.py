@@ -342,7 +342,7 @@ def _after(pool: ThreadPoolExecutor, deps: list[Future], fn: Callable, *args: An
     """A future of ``fn(*args)``, submitted to ``pool`` once every future in ``deps`` has ended
     (at once without any); it fails with the first dependency's error instead of running."""
     result: Future = Future()
-    remaining = [len(deps)]
+    remaining = len(deps)
     lock = threading.Lock()
 
     def start() -> None:
@@ -354,9 +354,10 @@ def _after(pool: ThreadPoolExecutor, deps: list[Future], fn: Callable, *args: An
         inner.add_done_callback(_copy_outcome(result))
 
     def on_dependency(_: Future) -> None:
+        nonlocal remaining
         with lock:
-            remaining[0] -= 1
-            if remaining[0]:
+            remaining -= 1
+            if remaining:
                 return
         failed = [d.exception() for d in deps if d.exception() is not None]
         if failed:
@@ -655,15 +656,6 @@ class Reproduction:
             )
             self._done(f"fit {name}")
         return [f for f in fits if self.needed(*f, pending)]
-
-    def train(self) -> None:
-        """Every needed fit, ``--jobs`` at a time (no evaluation)."""
-        fits = self._needed_fits()
-        jobs = max(1, min(self.request.jobs, len(fits)))
-        threads = max(1, (os.cpu_count() or 1) // jobs)
-        with ThreadPoolExecutor(jobs) as pool:
-            for future in [pool.submit(self._fit, n, threads, seed) for n, seed in fits]:
-                future.result()
 
     def train_and_evaluate(self) -> list[tuple[str, int | None, results.EvalRun]]:
         """Every needed fit and every evaluation in ``--jobs`` slots, each evaluation as soon
