@@ -172,8 +172,9 @@ def test_against_reference_says_why_a_row_is_not_paired(tmp_path: Path) -> None:
     ]  # fmt: skip
     rows = {entry["row"]: entry for entry in against_reference("hdr_il", records)}
     assert list(rows) == ["multi", "ridge"]
-    assert rows["multi"]["not_paired"] == "not evaluated with every training seed of the reference"
+    assert rows["multi"]["not_paired"] == "not evaluated with training seed 1 of the reference"
     assert "starts 3 against 2" in rows["ridge"]["not_paired"]
+    assert rows["multi"]["pairs"] == rows["ridge"]["pairs"] == 0  # nothing was compared
     assert "open_loop" not in rows["ridge"]
     assert against_reference("nothing", records) == []
 

@@ -295,21 +295,23 @@ def against_reference(
     for row, runs in by_row.items():
         if row == reference or {run.push_seed for run in runs.values()} != pushes:
             continue
-        if row in twice:
-            out.append({"row": row, "pairs": len(refs), "not_paired": twice[row]})
-            continue
-        entry: dict[str, Any] = {"row": row, "pairs": len(refs)}
+        entry: dict[str, Any] = {"row": row, "pairs": 0}  # pairs compared; none if not paired
         out.append(entry)
-        partners = [runs.get(seed, runs.get(None)) for seed, _ in refs]
-        if None in partners:
-            entry["not_paired"] = "not evaluated with every training seed of the reference"
+        if row in twice:
+            entry["not_paired"] = twice[row]
             continue
-        matched = [(a, b) for (_, a), b in zip(refs, partners) if b is not None]
+        missing = [str(seed) for seed, _ in refs if seed not in runs and None not in runs]
+        if missing:
+            seeds = f"seed{'s' if len(missing) > 1 else ''} {', '.join(missing)}"
+            entry["not_paired"] = f"not evaluated with training {seeds} of the reference"
+            continue
+        matched = [(a, runs[seed] if seed in runs else runs[None]) for seed, a in refs]
         try:
             records = {mode: _mode_record(matched, mode) for mode in modes}
         except HdrilError as exc:
             entry["not_paired"] = str(exc)
             continue
+        entry["pairs"] = len(matched)
         entry.update({mode: r for mode, r in records.items() if r is not None})
     return out
 
