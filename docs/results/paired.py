@@ -3,10 +3,10 @@
     python docs/results/paired.py RECORD_DIR A:B [A:B ...]
 
 RECORD_DIR holds ``eval/<row>[-seed<k>][-pushed]`` folders, as ``hdril reproduce`` writes them.
-For each A:B (row names, e.g. ``hdr_il:ridge_multi``) the training seeds are those of A's
-folders (or B's, where A has none); a row evaluated once pairs with each seed. Every pair is
-compared undisturbed and, where both rows have ``-pushed`` folders, under pushes. Writes
-``RECORD_DIR/paired.md`` and ``paired.json``; prints the markdown.
+For each A:B (row names, e.g. ``hdr_il:ridge_multi``) the training seeds are those both rows
+have folders for (or one row's, where the other is evaluated once and pairs with each seed).
+Every pair is compared undisturbed and, where both rows have ``-pushed`` folders, under
+pushes. Writes ``RECORD_DIR/paired.md`` and ``paired.json``; prints the markdown.
 """
 
 from __future__ import annotations
@@ -39,7 +39,9 @@ def main(record: Path, pairs: list[str]) -> None:
     for pair in pairs:
         a, b = pair.split(":")
         for suffix in ("", "-pushed"):
-            seeds = seeds_of(eval_dir, a, suffix) or seeds_of(eval_dir, b, suffix)
+            seeds_a, seeds_b = seeds_of(eval_dir, a, suffix), seeds_of(eval_dir, b, suffix)
+            both = sorted(set(seeds_a) & set(seeds_b))
+            seeds = both if seeds_a and seeds_b else seeds_a or seeds_b
             dirs_a, dirs_b = (
                 folders(eval_dir, a, seeds, suffix),
                 folders(eval_dir, b, seeds, suffix),
