@@ -37,7 +37,9 @@ def main(record: Path, pairs: list[str]) -> None:
     eval_dir = record / "eval"
     markdown, records = [], []
     for pair in pairs:
-        a, b = pair.split(":")
+        a, _, b = pair.partition(":")
+        if not a or not b:
+            sys.exit(f"{pair}: expected ROW_A:ROW_B, e.g. hdr_il:ridge_multi")
         for suffix in ("", "-pushed"):
             seeds_a, seeds_b = seeds_of(eval_dir, a, suffix), seeds_of(eval_dir, b, suffix)
             both = sorted(set(seeds_a) & set(seeds_b))
@@ -47,7 +49,9 @@ def main(record: Path, pairs: list[str]) -> None:
                 folders(eval_dir, b, seeds, suffix),
             )
             if dirs_a is None or dirs_b is None:
-                continue
+                if not suffix:  # nothing is written: the records already there are kept
+                    sys.exit(f"{pair}: the rows share no training seed's evaluation in {eval_dir}")
+                continue  # pushed: compared only where both rows were evaluated under pushes
             comparison = compare_dirs(dirs_a, dirs_b)
             comparison["a"] = [str(d.relative_to(record)) for d in dirs_a]
             comparison["b"] = [str(d.relative_to(record)) for d in dirs_b]

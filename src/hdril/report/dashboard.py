@@ -372,7 +372,7 @@ def render_html(
     attention: dict[str, AttentionMap],
     figs: Figures,
     notes: list[str],
-    paired: Sequence[tuple[str, str, list[dict[str, Any]]]] = (),
+    paired: Sequence[tuple[str, str, list[dict[str, Any]]]],
 ) -> str:
     """The page as a string; draws (and stores in ``figs``) every figure it embeds. ``paired``:
     ``runs_against_reference(runs, options.paired_reference)``."""
