@@ -112,6 +112,42 @@ def test_fit_test_predict_run_directory(
     assert (tmp_path / "table_lift/resint_multi/seed0-2/checkpoints/last.ckpt").is_file()
 
 
+def _step_of(checkpoint: Path) -> int:
+    return torch.load(checkpoint, map_location="cpu", weights_only=False)["global_step"]
+
+
+@pytest.mark.parametrize(("max_steps", "validations"), [(6, 2), (4, 1), (8, 2)])
+def test_a_step_limit_ends_with_a_validation(
+    max_steps: int, validations: int, table_lift_train: Path, tmp_path: Path
+) -> None:
+    """Epochs of 4 steps: a limit mid-epoch (6) validates at its last step as a time limit
+    would; a limit on an epoch's end (4, 8) validates once there, not twice."""
+    config = ROOT / "conf/table_lift/gru_gru.yaml"
+    args = _args(config, table_lift_train, table_lift_train, tmp_path, "--data.batch_size", "1")
+    fit = ["--trainer.limit_train_batches", "4", "--trainer.max_steps", str(max_steps)]
+    assert main(["fit", *args, *fit]) == 0
+    run = tmp_path / "table_lift/gru_gru/seed0"
+    checks = [r for r in _rows(run / "metrics.csv") if r.get("val/err_cm/all")]
+    assert len(checks) == validations
+    assert {r["epoch"] for r in checks} == {str(e) for e in range(validations)}
+    assert _step_of(run / "checkpoints/last.ckpt") == max_steps
+
+
+def test_last_checkpoint_is_the_newest_state_not_the_best(
+    table_lift_train: Path, tmp_path: Path
+) -> None:
+    """Monitored on the step itself (min), the first validation stays the best one, so only the
+    newest-state rule can put the final step in ``last.ckpt``."""
+    config = ROOT / "conf/table_lift/gru_gru.yaml"
+    args = _args(config, table_lift_train, table_lift_train, tmp_path, "--data.batch_size", "1")
+    fit = ["--trainer.limit_train_batches", "2", "--trainer.max_steps", "5"]
+    monitor = ["--checkpoint.monitor", "step", "--checkpoint.mode", "min"]
+    assert main(["fit", *args, *fit, *monitor]) == 0
+    checkpoints = tmp_path / "table_lift/gru_gru/seed0/checkpoints"
+    assert _step_of(checkpoints / "best.ckpt") == 2
+    assert _step_of(checkpoints / "last.ckpt") == 5
+
+
 def test_same_seed_same_loss_curve(table_lift_train: Path, tmp_path: Path) -> None:
     config = ROOT / "conf/table_lift/resint.yaml"
     curves = []

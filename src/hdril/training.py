@@ -5,8 +5,9 @@ every time.
 A run directory is ``<run_root>/<task>/<variant>/<run_name>`` (``run_name`` defaults to
 ``seed<seed>``, suffixed ``-2``, ``-3``... when that is taken; the layout is
 ``hdril.run_dirs``'s). ``fit`` writes there the resolved
-``config.yaml``, ``checkpoints/best.ckpt`` and ``checkpoints/last.ckpt``, ``hparams.yaml`` and
-``metrics.csv`` (plus TensorBoard events or an offline wandb run with ``--log_to``).
+``config.yaml``, ``checkpoints/best.ckpt`` and ``checkpoints/last.ckpt`` (the newest state),
+``hparams.yaml`` and ``metrics.csv`` (plus TensorBoard events or an offline wandb run with
+``--log_to``).
 ``--ckpt_path last`` (or ``best``) finds that run's checkpoint again; ``fit --ckpt_path last``
 resumes in the same directory, keeping the earlier ``metrics.csv`` as ``metrics.partN.csv``
 (and, as in Lightning, starts a new run when there is none yet).
@@ -98,6 +99,47 @@ class FiniteGuard(Callback):
         self._check_metrics(trainer, "test")
 
 
+class StepLimitValidation(Callback):
+    """Validates a fit that ends on ``trainer.max_steps`` at its last step, as Lightning does for
+    one stopped by ``max_time``: a step limit reached mid-epoch otherwise ends the fit without a
+    validation, so its ``best.ckpt`` never considers the steps after the epoch's last check, and
+    a fit given another machine's step count (``hdril reproduce --steps``) would be selected on
+    fewer validations than the timed fit it is compared with."""
+
+    def on_train_batch_end(
+        self, trainer: Trainer, pl_module: LightningModule, outputs: Any, batch: Any, index: int
+    ) -> None:
+        if trainer.max_steps is not None and 0 < trainer.max_steps <= trainer.global_step:
+            trainer.should_stop = True  # Lightning validates before a requested stop
+
+
+class BestAndLatestCheckpoint(ModelCheckpoint):
+    """``best.ckpt`` as configured, and ``last.ckpt`` the newest state: after every validation and
+    when training ends. Lightning writes ``last.ckpt`` only in a step that also writes a top-k
+    checkpoint, so with ``save_top_k: 1`` it is a copy of ``best.ckpt``; an interrupted fit then
+    resumed from its best validation instead of where it stopped, and the weights a fit ended
+    with were never written."""
+
+    def on_train_epoch_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        super().on_train_epoch_end(trainer, pl_module)
+        if self._should_save_on_train_epoch_end(trainer):
+            self._save_latest(trainer)
+
+    def on_validation_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        super().on_validation_end(trainer, pl_module)
+        if not self._should_save_on_train_epoch_end(trainer):
+            self._save_latest(trainer)
+
+    def on_train_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        super().on_train_end(trainer, pl_module)
+        self._save_latest(trainer)
+
+    def _save_latest(self, trainer: Trainer) -> None:
+        # "link" keeps Lightning's meaning; the skip covers a step already written
+        if self.save_last is True and not self._should_skip_saving_checkpoint(trainer):
+            self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
+
+
 def _is_launched_child() -> bool:
     """A process Lightning's DDP launcher started: it must reuse the parent's decisions."""
     return int(os.environ.get("LOCAL_RANK", "0")) > 0 and _RUN_DIR_ENV in os.environ
@@ -183,7 +225,7 @@ class HdrilCLI(LightningCLI):
             default=["csv"],
             help="loggers when trainer.logger is not set: csv, tensorboard, wandb (offline)",
         )
-        parser.add_lightning_class_args(ModelCheckpoint, "checkpoint")
+        parser.add_lightning_class_args(BestAndLatestCheckpoint, "checkpoint")
         parser.set_defaults(
             {
                 "checkpoint.monitor": "val/err_cm/all",
@@ -421,16 +463,16 @@ def run_cli(argv: list[str], callbacks: list[Callback] | None = None) -> HdrilCL
     """Run one ``fit|validate|test|predict`` in this process and return the finished CLI.
 
     For programs that drive training themselves (the Optuna sweep): unlike ``main`` every error
-    propagates, and the returned CLI has ``run_dir``, ``trainer`` and ``model``. ``callbacks`` are
-    added to the configured ones through LightningCLI's ``trainer_defaults`` (objects such as a
-    pruning callback bound to a live trial cannot be written in a config file).
+    propagates, and the returned CLI has ``run_dir``, ``trainer`` and ``model``. ``callbacks``,
+    after ``StepLimitValidation``, are added to the configured ones through LightningCLI's
+    ``trainer_defaults`` (objects such as a pruning callback bound to a live trial cannot be
+    written in a config file).
     """
     # LightningCLI warns when ``args`` and ``sys.argv`` both hold arguments, which is always the
     # case when a caller hands its own argv over.
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
     kwargs = cli_arguments(argv)
-    if callbacks:
-        kwargs["trainer_defaults"] = {"callbacks": list(callbacks)}
+    kwargs["trainer_defaults"] = {"callbacks": [StepLimitValidation(), *(callbacks or [])]}
     return HdrilCLI(**kwargs)
 
 
