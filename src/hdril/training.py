@@ -109,7 +109,7 @@ class StepLimitValidation(Callback):
     def on_train_batch_end(
         self, trainer: Trainer, pl_module: LightningModule, outputs: Any, batch: Any, index: int
     ) -> None:
-        if trainer.max_steps is not None and 0 < trainer.max_steps <= trainer.global_step:
+        if 0 < trainer.max_steps <= trainer.global_step:  # max_steps is -1 when unset
             trainer.should_stop = True  # Lightning validates before a requested stop
 
 
