@@ -327,6 +327,9 @@ def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeyp
                                       "ci95": [0.0, 1.0]}, "replanned": None},
             "planner_accuracy": None, "command": f"hdril evaluate {name}",
         }  # fmt: skip
+        if row != "ridge":  # Ridge's record as written before the hands' error was measured
+            result["errors_between_hands"] = result["errors"] | {"mean_cm": [k / 10],
+                                                                 "all_mean_cm": k / 10}  # fmt: skip
         (out / "evaluation.json").write_text(json.dumps(result))
     run.run()
     summary = json.loads((tmp_path / "comparison.json").read_text())
@@ -340,8 +343,10 @@ def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeyp
     assert rows["ridge"]["num_seeds"] == 1
     table = (tmp_path / "comparison.md").read_text()
     assert "## Over training seeds (0, 1)" in table
-    assert "| HDR-IL | 0, 1 | 2.00 ± 1.41 |" in table
+    assert "| HDR-IL | 0, 1 | 2.00 ± 1.41 | 2.00 ± 1.41 | 0.20 ± 0.14 |" in table
     assert "| HDR-IL (seed 1) |" in table and "| Ridge |" in table
+    hands = table.split("## Error between the hands")[1].split("\n## ")[0]
+    assert "| HDR-IL (seed 1) | 0.30 ± 0.10 | 0.30 ± 0.10 |" in hands and "| Ridge |" not in hands
 
 
 def test_every_row_is_paired_with_hdr_il_start_by_start(tmp_path: Path, monkeypatch) -> None:

@@ -900,7 +900,19 @@ class Reproduction:
                 "## Every evaluation",
                 "",
             ]
-        lines += [table, *self.paired_section(units, paired)]
+        lines.append(table)
+        hands = results.hand_error_markdown(runs)
+        if hands:
+            lines += [
+                "## Error between the hands",
+                "",
+                f"Per {group_by}, in cm: the error of one gripper's position relative to the "
+                "other's (a shift both hands share does not count), mean ± one s.d. over "
+                "predicted ticks.",
+                "",
+                hands,
+            ]
+        lines += self.paired_section(units, paired)
         lines += [
             "## Commands",
             "",

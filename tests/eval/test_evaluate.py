@@ -65,6 +65,9 @@ def test_expert_through_the_control_path_is_the_upper_bound(
     assert result["success"]["open_loop"]["successes"] == 4
     assert result["success"]["replanned"] is None
     assert max(result["errors"]["mean_cm"]) == 0.0
+    hands = result["errors_between_hands"]
+    assert hands["names"] == result["errors"]["names"] and hands["group_by"] == "primitive"
+    assert max(hands["mean_cm"]) == 0.0 and hands["all_mean_cm"] == 0.0
     assert json.loads((out / "evaluation.json").read_text()) == result
     with np.load(out / "projections.npz") as npz:
         np.testing.assert_array_equal(npz["demo"], npz["mean"])
@@ -113,12 +116,23 @@ def test_hdr_il_evaluation_writes_everything(
     assert np.array(result["planner_confusion"]["matrix"]).shape == (7, 7)
     assert result["errors"]["names"] == ["grasp", "move", "lift", "extend", "place", "retract"]
     assert all(v > 0 for v in result["errors"]["mean_cm"])
+    # the hands' offset error, recomputed from the written projections by hand
+    with np.load(out / "projections.npz") as npz:
+        d, m, names = npz["demo"], npz["mean"], list(npz["feature_names"])
+    right = [names.index(f"right_gripper.{c}") for c in "xyz"]
+    left = [names.index(f"left_gripper.{c}") for c in "xyz"]
+    offset = (m[:, 1:, right] - m[:, 1:, left]) - (d[:, 1:, right] - d[:, 1:, left])
+    by_hand = np.linalg.norm(offset.astype(np.float64), axis=-1).mean() * 100
+    hands = result["errors_between_hands"]
+    assert hands["all_mean_cm"] == pytest.approx(by_hand, rel=1e-5) and by_hand > 0
+    assert results.load_run(out).hand_errors.all_mean_cm == hands["all_mean_cm"]
     gif = out / result["rollouts"][0]["gif"]
     assert gif.is_file() and gif.stat().st_size > 1000
     with np.load(out / "projections.npz") as npz:
         assert npz["mean"].shape == (3, 70, 21) and (npz["std"][:, 1:] > 0).any()
     table = (out / "evaluation.md").read_text()
     assert "| HDR-IL |" in table and "success (re-planned)" in table
+    assert "Error between the hands per primitive" in table
     assert "HDR-IL" in capsys.readouterr().out
     # the same command again refuses to overwrite the finished evaluation
     with pytest.raises(HdrilError, match="already holds an evaluation"):

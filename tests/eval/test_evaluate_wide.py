@@ -41,6 +41,11 @@ def test_hdr_il_trains_on_a_wide_task_and_is_evaluated_under_pushes(
     assert result["label"] == "HDR-IL (pushed)" and result["task"] == task
     assert result["success"]["replanned"]["trials"] == 2
     assert all(r["push"]["entity"] == pushed for r in result["rollouts"])
+    # the hands' error is grouped as the paper's error is: by phase on peg-in-hole
+    hands, errors = result["errors_between_hands"], result["errors"]
+    assert (hands["group_by"], hands["names"]) == (errors["group_by"], errors["names"])
+    # per tick |e_r - e_l| <= |e_r| + |e_l| <= sqrt(2) |(e_r, e_l)|, so for the means too
+    assert 0 < hands["all_mean_cm"] <= np.sqrt(2) * errors["all_mean_cm"] + 1e-6
     with np.load(out / "projections.npz") as npz:
         assert npz["mean"].shape == (2, *shape)
 

@@ -56,6 +56,7 @@ def test_the_expert_replayed_as_a_policy_succeeds_with_zero_error(
     )
     assert record["success"]["open_loop"]["successes"] == record["num_starts"] == 4
     assert record["errors_of"] == EXECUTED and record["errors"]["all_mean_cm"] == 0.0
+    assert record["errors_between_hands"]["all_mean_cm"] == 0.0
     run = results.load_run(out)  # the dashboard and tables read it like any evaluation
     assert run.variant == "bc_rnn" and run.open_loop.successes == 4 and run.replanned is None
     assert run.projections is not None
@@ -70,6 +71,7 @@ def test_a_frozen_policy_fails_everywhere(table_lift_test: Path, tmp_path: Path)
     assert record["num_starts"] == 2 and record["success"]["open_loop"]["successes"] == 0
     assert all(not r["success"] for r in record["rollouts"])
     assert record["errors"]["all_mean_cm"] > 1.0
+    assert record["errors_between_hands"]["all_mean_cm"] > 0.0
 
 
 def test_error_table_is_the_grouped_euclidean_distance() -> None:

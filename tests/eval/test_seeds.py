@@ -108,3 +108,27 @@ def test_unmeasured_values_are_left_out_of_the_mean() -> None:
     grasp = rows[0]["errors_cm"]["grasp"]
     assert grasp["mean"] == 2.0 and grasp["sd"] is None
     assert grasp["per_seed"] == [None, 2.0]
+
+
+def test_the_error_between_the_hands_over_seeds_only_when_every_seed_measured_it() -> None:
+    def hands(value: float) -> dict:
+        return {"errors_between_hands": {"names": ["grasp", "move"], "all_mean_cm": value}}
+
+    both = [
+        SeedResult("hdr_il", 0, _result([1.0, 4.0], 6, label="HDR-IL") | hands(0.5)),
+        SeedResult("hdr_il", 1, _result([2.0, 4.0], 8, label="HDR-IL") | hands(1.5)),
+    ]
+    (row,) = aggregate(both)
+    assert row["between_hands_cm"]["mean"] == pytest.approx(1.0)
+    assert row["between_hands_cm"]["sd"] == pytest.approx(np.sqrt(0.5))
+    older = SeedResult("ridge", None, _result([0.5, 0.5], 10, label="Ridge"))
+    mixed = [both[0], SeedResult("hdr_il", 1, _result([2.0, 4.0], 8, label="HDR-IL"))]
+    rows = aggregate([*both, older])
+    assert rows[1]["between_hands_cm"] is None
+    assert aggregate(mixed)[0]["between_hands_cm"] is None  # not a mean over one seed of two
+    table = seed_table(rows).splitlines()
+    assert "| all | between hands (all) |" in table[0]
+    hdr_il = "| HDR-IL | 0, 1 | 1.50 ± 0.71 | 4.00 ± 0.00 | 2.75 ± 0.35 | 1.00 ± 0.71 |"
+    assert table[2].startswith(hdr_il)
+    assert table[3].startswith("| Ridge | — | 0.50 | 0.50 | 0.50 | — |")
+    assert "between hands" not in seed_table(aggregate([older]))

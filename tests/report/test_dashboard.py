@@ -205,3 +205,29 @@ def test_every_row_is_paired_with_hdr_il_start_by_start(tmp_path: Path) -> None:
         ReportOptions(attention=False, paired_reference="nobody"),
     )  # fmt: skip
     assert 'id="paired-' not in other.path.read_text()
+
+
+def _hands(mean: list[float]) -> dict:
+    return {"group_by": "primitive", "names": ["grasp", "move"], "mean_cm": mean,
+            "std_cm": [0.1, 0.1], "all_mean_cm": sum(mean) / 2, "all_std_cm": 0.1}  # fmt: skip
+
+
+def test_the_error_between_the_hands_is_tabled_where_it_was_measured(tmp_path: Path) -> None:
+    study = tmp_path / "study"
+    kinds = (("a", "gru_gru", [0.5, 2.0]), ("b", "res", [1.0, 1.0]), ("c", "int", None))
+    for name, variant, hands in kinds:
+        extra = {} if hands is None else {"errors_between_hands": _hands(hands)}
+        fabricate_eval_dir(study, name, label=name, variant=variant, gifs=0, overrides=extra)
+    runs = load_runs([study])
+    (table,) = comparison_tables(runs, "between_hands")
+    assert table.kind == "between_hands" and table.columns == ("grasp", "move", "all")
+    a, b, c = table.rows
+    assert a.cells[0].best and not b.cells[0].best  # grasp: 0.5 < 1.0
+    assert b.cells[1].best and not a.cells[1].best  # move: 1.0 < 2.0
+    assert a.cells[2].mean == pytest.approx(1.25) and c.cells == (None, None, None)
+    page = write_report(runs, tmp_path / "out", ReportOptions(attention=False)).path.read_text()
+    assert 'id="hand-errors-table-lift"' in page and "relative to the other" in page
+    # no evaluation measured it: no table and no section
+    assert comparison_tables(runs[2:], "between_hands") == []
+    page = write_report(runs[2:], tmp_path / "none", ReportOptions(attention=False))
+    assert 'id="hand-errors' not in page.path.read_text()

@@ -38,6 +38,7 @@ from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
 from hdril.eval import results
 from hdril.eval.closed_loop import ReplanJob, ReplanResult, replan_many
+from hdril.eval.hands import hand_error_table
 from hdril.eval.projection import Chooser, Projection, Projector, planner_accuracy
 from hdril.eval.stats import Rate
 from hdril.models import catalog
@@ -378,8 +379,10 @@ def record(
     multi_phase = len(spec.phase_names) > 1
     by_primitive = error_table(spec, p.mean, p.demos, p.true_primitive, list(spec.primitive_names))
     by_phase = error_table(spec, p.mean, p.demos, p.true_phase, list(spec.phase_names))
-    errors = {"group_by": "phase" if multi_phase else "primitive"}
-    errors |= by_phase if multi_phase else by_primitive
+    group_by = "phase" if multi_phase else "primitive"
+    errors = {"group_by": group_by} | (by_phase if multi_phase else by_primitive)
+    groups = p.true_phase if multi_phase else p.true_primitive
+    between_hands = hand_error_table(spec, p.mean, p.demos, groups, group_by)
 
     accuracy = confusion = None
     if planner is not None:
@@ -444,6 +447,7 @@ def record(
         "pushes": pushes,
         "errors": errors,
         "errors_by_primitive": by_primitive,
+        "errors_between_hands": between_hands,
         "success": success,
         # where the executed primitive order comes from: what chose it (the planner, or its
         # baseline), or "true": the start's own order, given rather than predicted

@@ -28,9 +28,9 @@ from hdril.data.spec import DataSpec
 from hdril.envs.bimanual import BimanualEnv
 from hdril.errors import HdrilError
 from hdril.eval import results
+from hdril.eval.hands import METRES_TO_CM, grouped_table, hand_error_table
 from hdril.eval.stats import Rate
 
-METRES_TO_CM = 100.0
 OBSERVED_TICKS = 1  # the models' default DataSpec.observed: errors start after it
 EXECUTED = "executed trajectory (closed loop)"
 
@@ -92,17 +92,7 @@ def error_table(
     k = OBSERVED_TICKS
     diff = executed[:, k:, position_indices] - demos[:, k:, position_indices]
     errors = np.sqrt(np.square(diff).sum(axis=-1)) * METRES_TO_CM
-    g = groups[:, k:]
-    nan = float("nan")
-    means = [float(errors[g == i].mean()) if (g == i).any() else nan for i in range(len(names))]
-    stds = [float(errors[g == i].std()) if (g == i).any() else nan for i in range(len(names))]
-    return {
-        "names": list(names),
-        "mean_cm": means,
-        "std_cm": stds,
-        "all_mean_cm": float(errors[g >= 0].mean()),  # not a shorter order's padding
-        "all_std_cm": float(errors[g >= 0].std()),
-    }
+    return grouped_table(errors, groups[:, k:], names)
 
 
 def evaluate_policy(
@@ -145,7 +135,8 @@ def evaluate_policy(
     finally:
         env.close()
     features = list(meta.feature_names)
-    positions = DataSpec.from_meta(meta).position_indices()
+    spec = DataSpec.from_meta(meta)
+    positions = spec.position_indices()
     executed = np.stack([_padded(r.states, meta.num_ticks) for r in rollouts])
     demos = arrays.states[:n]
     by_primitive = error_table(
@@ -153,8 +144,10 @@ def evaluate_policy(
     )
     by_phase = error_table(executed, demos, arrays.phase[:n], list(meta.phase_names), positions)
     multi_phase = len(meta.phase_names) > 1
-    errors = {"group_by": "phase" if multi_phase else "primitive"}
-    errors |= by_phase if multi_phase else by_primitive
+    group_by = "phase" if multi_phase else "primitive"
+    errors = {"group_by": group_by} | (by_phase if multi_phase else by_primitive)
+    groups = (arrays.phase if multi_phase else arrays.primitive)[:n]
+    between_hands = hand_error_table(spec, executed, demos, groups, group_by)
     record = {
         "schema": results.SCHEMA,
         "task": meta.task,
@@ -171,6 +164,7 @@ def evaluate_policy(
         "seed": 0,
         "errors": errors,
         "errors_by_primitive": by_primitive,
+        "errors_between_hands": between_hands,
         "errors_of": EXECUTED,
         "success": {
             "open_loop": Rate(sum(r.success for r in rollouts), n).to_dict(),

@@ -167,6 +167,9 @@ class EvalRun:
     study: str
     train_seed: int | None = None
     push_seed: int | None = None  # the --pushes seed that disturbed the rollouts; None: none
+    # the error of one gripper's position relative to the other's (``hdril.eval.hands``);
+    # None in records written before it was measured, or for a state without two grippers
+    hand_errors: ErrorTable | None = None
     projections: Projections | None = None
     curves: Curves | None = None
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
@@ -235,12 +238,12 @@ def _success(value: Any, where: str, key: str) -> SuccessRate | None:
     return SuccessRate(successes, trials, float(rate), ci95)
 
 
-def _errors(value: Any, where: str) -> ErrorTable | None:
+def _errors(value: Any, where: str, key: str = "errors") -> ErrorTable | None:
     if value is None:
         return None
     if not isinstance(value, Mapping):
-        raise HdrilError(f"{where}: 'errors' must be an object or null")
-    ctx = f"{where}: errors"
+        raise HdrilError(f"{where}: {key!r} must be an object or null")
+    ctx = f"{where}: {key}"
     names = tuple(str(n) for n in _need(value, "names", ctx))
     mean = tuple(number_or_nan(v) for v in _need(value, "mean_cm", ctx))
     std = tuple(number_or_nan(v) for v in _need(value, "std_cm", ctx))
@@ -425,6 +428,7 @@ def parse_run(data: Any, path: Path, study: str | None = None, where: str | None
         study=study or path.parent.name or "runs",
         train_seed=train_seed(train_run),
         push_seed=_push_seed(data.get("pushes"), where),
+        hand_errors=_errors(data.get("errors_between_hands"), where, "errors_between_hands"),
         raw=data,
     )
 
@@ -569,16 +573,40 @@ def comparison_table(runs: Sequence[EvalRun]) -> str:
     return markdown_table(head, rows) + "\n" + note
 
 
+def hand_error_markdown(runs: Sequence[EvalRun]) -> str:
+    """The hand-offset error (``hdril.eval.hands``) of the runs that measured it, per primitive
+    or phase, as Markdown; empty when none did."""
+    measured = [(r, r.hand_errors) for r in runs if r.hand_errors is not None]
+    if not measured:
+        return ""
+    names = list(measured[0][1].names)
+    rows = []
+    for r, e in measured:
+        if list(e.names) != names:
+            raise HdrilError(f"{r.label}: its hand-error groups differ from the first result's")
+        cells = [error_cell(m, s) for m, s in zip(e.mean_cm, e.std_cm)]
+        rows.append([r.label, *cells, error_cell(e.all_mean_cm, e.all_std_cm)])
+    return markdown_table(["model", *names, "all"], rows) + "\n"
+
+
 def markdown_report(runs: Sequence[EvalRun]) -> str:
     """``evaluation.md``: the table of ``runs`` on one test file with what it measures."""
     first = runs[0]
     unit = first.errors.group_by if first.errors is not None else "primitive"
+    hands = hand_error_markdown(runs)
+    if hands:
+        hands = (
+            f"\nError between the hands per {unit}: of one gripper's position relative to the "
+            "other's, mean ± one s.d. over predicted ticks, in cm (a shift both hands share "
+            "does not count).\n\n" + hands
+        )
     return (
         f"# Evaluation: {first.task}, {first.num_starts} held-out starts\n\n"
         f"Trajectory error per {unit}: Euclidean distance of both grippers' positions, mean ± one "
         "s.d. over predicted ticks, in cm. Success: the task's own check after executing the "
         "projection with IK, with a 95 % Wilson interval.\n\n"
         + comparison_table(runs)
+        + hands
         + "\n"
         + "\n".join(f"- {r.label}: `{r.command}`" for r in runs)
         + "\n"

@@ -95,6 +95,7 @@ def aggregate(results: Sequence[SeedResult]) -> list[dict[str, Any]]:
             _stat([r["errors"]["mean_cm"][j] for r in evaluated]) for j in range(len(names))
         ]
         accuracy = _stat([r.get("planner_accuracy") for r in evaluated])
+        hands = [(r.get("errors_between_hands") or {}).get("all_mean_cm") for r in evaluated]
         out.append(
             {
                 "row": row,
@@ -107,6 +108,8 @@ def aggregate(results: Sequence[SeedResult]) -> list[dict[str, Any]]:
                 "names": names,
                 "errors_cm": dict(zip(names, per_group)),
                 "all_cm": _stat([r["errors"]["all_mean_cm"] for r in evaluated]),
+                # only when every seed measured it: a mean over some seeds would pass for all
+                "between_hands_cm": None if None in hands else _stat(hands),
                 "success": {mode: _rate(evaluated, mode) for mode in ("open_loop", "replanned")},
                 "planner_accuracy": accuracy,
                 "evaluations": [m.path for m in members],
@@ -128,7 +131,9 @@ def seed_table(rows: Sequence[dict[str, Any]]) -> str:
     if not rows:
         return ""
     names = rows[0]["names"]
-    head = ["model", "seeds", *names, "all", "success open loop %", "re-planned %", "planner %"]
+    hands = any(row.get("between_hands_cm") is not None for row in rows)
+    head = ["model", "seeds", *names, "all", *(["between hands (all)"] if hands else []),
+            "success open loop %", "re-planned %", "planner %"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in rows:
         if row["names"] != names:
@@ -136,6 +141,8 @@ def seed_table(rows: Sequence[dict[str, Any]]) -> str:
         seeds = ", ".join("—" if s is None else str(s) for s in row["seeds"])
         cells = [format_stat(row["errors_cm"][n]) for n in names]
         cells.append(format_stat(row["all_cm"]))
+        if hands:
+            cells.append(format_stat(row.get("between_hands_cm")))
         cells += [
             format_stat(row["success"]["open_loop"], 100.0, 1),
             format_stat(row["success"]["replanned"], 100.0, 1),

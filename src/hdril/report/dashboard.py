@@ -177,9 +177,15 @@ def _error_table_html(table: ComparisonTable) -> str:
                 cells.append(f"<td{cls}>{_e(cell.text())}</td>")
         ref = ' class="reference"' if row.run.is_reference else ""
         body.append(f"<tr{ref}><th>{_e(row.name)}</th>{''.join(cells)}</tr>")
+    what = (
+        "gripper position error"
+        if table.kind == "grippers"
+        else "error of one gripper's position relative to the other's"
+    )
+    anchor = "errors" if table.kind == "grippers" else "hand-errors"
     return (
-        f'<table class="errors" id="errors-{slug(table.task)}">'
-        f"<caption>{_e(table.task)}: gripper position error (cm) by {_e(table.group_by)}, "
+        f'<table class="errors" id="{anchor}-{slug(table.task)}">'
+        f"<caption>{_e(table.task)}: {what} (cm) by {_e(table.group_by)}, "
         "mean ± 1 s.d.; <b>bold</b>: best of the column</caption>"
         f"<thead><tr><th>variant</th>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
     )
@@ -397,6 +403,14 @@ def render_html(
         parts.append(_paper_html(table.task))
         data = figs.add(f"errors_{table.task}", F.error_figure(table))
         parts.append(_img(data, f"{table.task} error bars"))
+    hand_tables = comparison_tables(runs, "between_hands")
+    if hand_tables:
+        parts.append(
+            '<h2 id="hand-errors">Error between the hands</h2><p>What a two-handed task '
+            "depends on: a shift both hands share does not count. Evaluations written before "
+            "it was measured show a dash.</p>"
+        )
+        parts.extend(_error_table_html(table) for table in hand_tables)
 
     over_seeds, why = aggregate_runs(runs)
     notes.extend(why)

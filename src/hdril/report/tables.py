@@ -11,9 +11,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 from hdril.eval.results import (
     EXECUTED_MARK,
+    ErrorTable,
     EvalRun,
     SuccessRate,
     display_names,
@@ -58,6 +60,10 @@ PAPER_TABLE_LIFT_COLUMNS = ("grasp", "move", "lift", "extend", "place", "retract
 PAPER_PEG = _parse_paper(_TABLE_3)
 PAPER_PEG_COLUMNS = ("phase 1", "phase 2", "phase 3")
 
+# "grippers": the paper's error, both grippers' positions in one norm; "between_hands": the
+# error of one gripper's position relative to the other's (``hdril.eval.hands``)
+ErrorKind = Literal["grippers", "between_hands"]
+
 
 @dataclass(frozen=True)
 class Cell:
@@ -84,6 +90,7 @@ class ComparisonTable:
     group_by: str
     columns: tuple[str, ...]  # the primitives (or phases), then "all"
     rows: tuple[Row, ...]
+    kind: ErrorKind = "grippers"
 
     def to_markdown(self, digits: int = 2) -> str:
         """A Markdown table, best per column in bold (what the README and notebooks print)."""
@@ -119,11 +126,17 @@ class ComparisonTable:
         return out
 
 
-def _columns(runs: Sequence[EvalRun]) -> list[str]:
+def errors_of(run: EvalRun, kind: ErrorKind) -> ErrorTable | None:
+    """The paper's error of both grippers together, or the error between the hands."""
+    return run.errors if kind == "grippers" else run.hand_errors
+
+
+def _columns(runs: Sequence[EvalRun], kind: ErrorKind) -> list[str]:
     columns: list[str] = []
     for run in runs:
-        if run.errors is not None:
-            for name in run.errors.names:
+        errors = errors_of(run, kind)
+        if errors is not None:
+            for name in errors.names:
                 if name not in columns:
                     columns.append(name)
     return [*columns, "all"]
@@ -136,8 +149,11 @@ def _finite(value: tuple[float, float] | None) -> tuple[float, float] | None:
     return value
 
 
-def comparison_tables(runs: Sequence[EvalRun]) -> list[ComparisonTable]:
-    """One table per task (rows in the order given), best mean per column marked.
+def comparison_tables(
+    runs: Sequence[EvalRun], kind: ErrorKind = "grippers"
+) -> list[ComparisonTable]:
+    """One table per task (rows in the order given), best mean per column marked; of the
+    error between the hands (``kind="between_hands"``) only for tasks where a run measured it.
 
     An outside policy's errors (of its executed trajectory, marked †) are shown but never
     "best": they measure something other than a prediction's error."""
@@ -147,10 +163,14 @@ def comparison_tables(runs: Sequence[EvalRun]) -> list[ComparisonTable]:
     }
     tables = []
     for task, members in group_by_task(runs).items():
-        columns = _columns(members)
+        measured = [errors_of(r, kind) for r in members if errors_of(r, kind) is not None]
+        if kind != "grippers" and not measured:
+            continue
+        columns = _columns(members, kind)
         values: list[list[tuple[float, float] | None]] = []
         for run in members:
-            errs = run.errors.as_dict() if run.errors is not None else {}
+            errors = errors_of(run, kind)
+            errs = errors.as_dict() if errors is not None else {}
             values.append([_finite(errs.get(c)) for c in columns])
         best: list[float | None] = []
         for j in range(len(columns)):
@@ -168,8 +188,8 @@ def comparison_tables(runs: Sequence[EvalRun]) -> list[ComparisonTable]:
                 for j, v in enumerate(vals)
             )
             rows.append(Row(names[id(run)], run, cells))
-        group_by = next((r.errors.group_by for r in members if r.errors is not None), "primitive")
-        tables.append(ComparisonTable(task, group_by, tuple(columns), tuple(rows)))
+        group_by = measured[0].group_by if measured else "primitive"
+        tables.append(ComparisonTable(task, group_by, tuple(columns), tuple(rows), kind))
     return tables
 
 
