@@ -10,7 +10,11 @@ the primitives the evaluation executed, as it is and then with:
 - the demonstration's gripper orientations (the predicted positions kept);
 - the demonstration's gripper positions (the predicted orientations kept);
 - the demonstration up to SPLIT_PRIMITIVE, the prediction from it on;
-- the prediction up to SPLIT_PRIMITIVE, the demonstration from it on.
+- the prediction up to SPLIT_PRIMITIVE, the demonstration from it on;
+- the prediction with every gripper position moved by a seeded normal draw of 1e-6 m
+  (``perturbed``): how many outcomes a change far below the tracking's accuracy turns.
+
+``--variants`` runs only some of these (by the names printed).
 
 Only the grippers' poses are executed (``hdril.control``), so these swaps cover everything the
 simulator is given. Prints the successes of each and the commonest failure reasons.
@@ -46,6 +50,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--limit", type=int, help="only the first LIMIT starts (a quick check)")
     parser.add_argument("--out", type=Path, help="also write the counts here as JSON")
+    parser.add_argument("--variants", nargs="+", help="only these (default: all)")
     args = parser.parse_args(argv)
     dataset = DemoDataset(args.test)
     meta, arrays = dataset.meta, dataset.load()
@@ -77,12 +82,22 @@ def main(argv: list[str]) -> int:
             out[:first] = demo[:first]
         elif how == f"demo from {args.split}":
             out[first:] = demo[first:]
+        elif how == "perturbed":
+            rng = np.random.default_rng(int(p.index[i]))  # seeded per start: reproducible
+            out[:, position] += rng.normal(0.0, 1e-6, (len(out), len(position)))
         return out, primitive
 
     hows = ["as predicted", "demo orientations", "demo positions",
-            f"demo before {args.split}", f"demo from {args.split}"]  # fmt: skip
+            f"demo before {args.split}", f"demo from {args.split}", "perturbed"]  # fmt: skip
+    if args.variants:
+        unknown = sorted(set(args.variants) - set(hows))
+        if unknown:
+            print(f"unknown variants {unknown}; choose from {hows}")
+            return 2
+        hows = [h for h in hows if h in args.variants or h == "as predicted"]
     recorded = [bool(r["success"]) for r in record["rollouts"]][: len(rows)]
     counts: dict[str, dict[str, object]] = {}
+    as_predicted: list[bool] = []
     for how in hows:
         jobs = [(int(p.index[i]), parameters[i], *variant(i, how)) for i in range(len(rows))]
         outcomes = execute_many(meta, jobs, workers=args.workers)
@@ -95,6 +110,9 @@ def main(argv: list[str]) -> int:
         }
         if how == "as predicted":
             counts[how]["same_as_recorded"] = sum(a == b for a, b in zip(won, recorded))
+            as_predicted = won
+        if how == "perturbed":
+            counts[how]["same_as_predicted"] = sum(a == b for a, b in zip(won, as_predicted))
         print(f"{how}: {sum(won)} / {len(won)}  {dict(reasons.most_common(3))}", flush=True)
     same = counts["as predicted"]["same_as_recorded"]
     print(f"recorded open loop: {sum(recorded)} / {len(recorded)}; as predicted here, the same "
