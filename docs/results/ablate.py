@@ -12,12 +12,14 @@ the primitives the evaluation executed, as it is and then with:
 - the demonstration up to SPLIT_PRIMITIVE, the prediction from it on;
 - the prediction up to SPLIT_PRIMITIVE, the demonstration from it on;
 - the prediction with every gripper position moved by a seeded normal draw of 1e-6 m
-  (``perturbed``): how many outcomes a change far below the tracking's accuracy turns.
+  (``perturbed``): how many outcomes a micrometre turns.
 
 ``--variants`` runs only some of these (by the names printed).
 
 Only the grippers' poses are executed (``hdril.control``), so these swaps cover everything the
-simulator is given. Prints the successes of each and the commonest failure reasons.
+simulator is given. The demonstration is swapped in tick by tick, so on a start whose executed
+order differs from its demonstration's (a planner's wrong choice) the swaps mix primitives.
+Prints the successes of each and the commonest failure reasons.
 
 "As it is" is not the evaluation's own execution bit for bit: ``projections.npz`` stores the
 trajectories in float32 (the evaluation executed float64), a change of about 1e-8 m, and the

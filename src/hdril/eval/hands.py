@@ -2,9 +2,9 @@
 
 The paper's trajectory error is the distance of both grippers' positions together, so a shift
 both hands share (the whole motion displaced a centimetre) costs as much as one that moves them
-a centimetre apart. Joining two tables, or carrying one between both hands, depends mostly on
-the second: the hands' offset decides whether the peg meets the slot or the table stays level.
-This module measures that offset's error, per tick, ``|(r_pred - l_pred) - (r_demo - l_demo)|``
+a centimetre apart. Joining two tables, or carrying one between both hands, depends on the
+second too: a shared shift moves the pair, an offset misaligns or strains it. This module
+measures that offset's error, per tick, ``|(r_pred - l_pred) - (r_demo - l_demo)|``
 in cm for the two grippers' positions, grouped by primitive or phase like the paper's error.
 It reads plain arrays (torch-free), so the evaluation of a model, of an outside policy and an
 analysis of a finished evaluation's ``projections.npz`` compute it the same way.
