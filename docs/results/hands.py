@@ -20,7 +20,7 @@ import numpy as np
 
 from hdril.data.reader import DemoDataset
 from hdril.data.spec import DataSpec
-from hdril.eval.hands import hand_error_table, hand_offset_error_cm, hand_position_indices
+from hdril.eval.hands import grouped_table, hand_offset_error_cm, hand_position_indices
 from hdril.eval.results import load_projections
 
 
@@ -43,10 +43,10 @@ def main(argv: list[str]) -> int:
     for folder in dirs:
         p = load_projections(folder / "projections.npz")
         record = json.loads((folder / "evaluation.json").read_text())
-        table = hand_error_table(spec, p.mean, p.demo, phase_of[p.true_primitive], "phase")
-        assert table is not None
-        rows.append((folder.name, record["errors"]["all_mean_cm"], table))
         errors = hand_offset_error_cm(p.mean, p.demo, *hands)
+        k = spec.observed  # as the evaluation's own table: the ticks after the observed ones
+        table = grouped_table(errors[:, k:], phase_of[p.true_primitive][:, k:], spec.phase_names)
+        rows.append((folder.name, record["errors"]["all_mean_cm"], table))
         on = p.true_primitive == target
         mean_on = (errors * on).sum(axis=1) / np.maximum(on.sum(axis=1), 1)
         if [r["index"] for r in record["rollouts"]] != p.index.tolist():

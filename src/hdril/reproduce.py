@@ -906,9 +906,7 @@ class Reproduction:
             lines += [
                 "## Error between the hands",
                 "",
-                f"Per {group_by}, in cm: the error of one gripper's position relative to the "
-                "other's (a shift both hands share does not count), mean ± one s.d. over "
-                "predicted ticks.",
+                f"Per {group_by}: {results.HAND_ERROR_MEANING}.",
                 "",
                 hands,
             ]

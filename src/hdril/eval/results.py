@@ -573,6 +573,13 @@ def comparison_table(runs: Sequence[EvalRun]) -> str:
     return markdown_table(head, rows) + "\n" + note
 
 
+# what the error between the hands is, as every report that shows it says
+HAND_ERROR_MEANING = (
+    "the error of one gripper's position relative to the other's (a shift both hands share "
+    "does not count), mean ± one s.d. over predicted ticks, in cm"
+)
+
+
 def hand_error_markdown(runs: Sequence[EvalRun]) -> str:
     """The hand-offset error (``hdril.eval.hands``) of the runs that measured it, per primitive
     or phase, as Markdown; empty when none did."""
@@ -595,11 +602,7 @@ def markdown_report(runs: Sequence[EvalRun]) -> str:
     unit = first.errors.group_by if first.errors is not None else "primitive"
     hands = hand_error_markdown(runs)
     if hands:
-        hands = (
-            f"\nError between the hands per {unit}: of one gripper's position relative to the "
-            "other's, mean ± one s.d. over predicted ticks, in cm (a shift both hands share "
-            "does not count).\n\n" + hands
-        )
+        hands = f"\nError between the hands per {unit}: {HAND_ERROR_MEANING}.\n\n" + hands
     return (
         f"# Evaluation: {first.task}, {first.num_starts} held-out starts\n\n"
         f"Trajectory error per {unit}: Euclidean distance of both grippers' positions, mean ± one "

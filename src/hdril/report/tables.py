@@ -163,7 +163,7 @@ def comparison_tables(
     }
     tables = []
     for task, members in group_by_task(runs).items():
-        measured = [errors_of(r, kind) for r in members if errors_of(r, kind) is not None]
+        measured = [e for e in (errors_of(r, kind) for r in members) if e is not None]
         if kind != "grippers" and not measured:
             continue
         columns = _columns(members, kind)
