@@ -104,7 +104,7 @@ def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatc
     )  # fmt: skip
     bare = ReproduceRequest("table_lift", "small", tmp_path / "o", baselines=())
     pushed = ReproduceRequest(
-        "table_lift_wide", "small", tmp_path / "w", pushes=3, progress_planner=True
+        "table_lift_wide", "small", tmp_path / "w", pushes=3, progress_planner=True, executions=4
     )
     seen: list[ReproduceRequest] = []
     monkeypatch.setattr(reproduce.Reproduction, "run", lambda self: seen.append(self.request))
@@ -468,6 +468,13 @@ def test_pushes_evaluate_every_row_again_under_the_same_seed(tmp_path: Path) -> 
         assert pushed_args == [*args, "--pushes", "9"]
         assert (pushed_row, pushed_seed) == (row + "-pushed", seed)
     assert "--pushes 9" in request.command_line()
+    assert all("--executions" not in args for _, args, _, _ in units)
+    repeated = Reproduction(dataclasses.replace(request, executions=5), say=lambda _: None)
+    for _, args, _, _ in repeated.evaluation_units():  # every row, plain and pushed
+        assert args[args.index("--executions") + 1] == "5"
+    assert "--executions 5" in repeated.request.command_line()
+    with pytest.raises(HdrilError, match="--executions must be between 1 and 1000"):
+        Reproduction(dataclasses.replace(request, executions=0))
     with pytest.raises(HdrilError, match="declares no pushes"):
         Reproduction(ReproduceRequest("table_lift", "small", tmp_path, pushes=1))
     with pytest.raises(HdrilError, match="--pushes must be"):

@@ -288,6 +288,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 # -- evaluation -------------------------------------------------------------------------------
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from hdril.control.jitter import DEFAULT_JITTER_M
     from hdril.eval.evaluate import EvaluationRequest, evaluate
     from hdril.eval.results import (
         EVALUATION_FILE,
@@ -330,6 +331,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         task=args.task,
         pushes=args.pushes,
         planner_orders=args.planner_orders,
+        executions=args.executions,
+        jitter_m=DEFAULT_JITTER_M if args.jitter is None else args.jitter,
     )
     request.check()
     with _stage_bars(quiet=args.quiet) as progress:
@@ -390,6 +393,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         pushes=args.pushes,
         recipes=Path(args.recipes) if args.recipes else None,
         progress_planner=args.progress_planner,
+        executions=args.executions,
         budgets=budgets,
         steps=steps,
         seeds=tuple(args.seeds) if args.seeds is not None else None,
@@ -650,6 +654,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="free (the paper's): the planner's choice, whatever it is; declared: its best "
         "choice that keeps the run one of the orders the data declares (default free)",
     )
+    e.add_argument(
+        "--executions",
+        type=int,
+        default=1,
+        metavar="K",
+        help="execute every start K times, the first as predicted, the others jittered "
+        "(--jitter): each start's success fraction, beside the single execution's (default 1)",
+    )
+    e.add_argument(
+        "--jitter",
+        type=float,
+        metavar="METRES",
+        help="s.d. of the seeded normal draw added to every commanded gripper position in the "
+        "repeated executions (default 1e-6: a micrometre)",
+    )
     e.add_argument("--overwrite", action="store_true", help="replace an existing evaluation")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
     e.add_argument("--allow-class", action="append", default=[], metavar="CLASS", help=ALLOW_HELP)
@@ -779,6 +798,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="also train each seed's planner with progress_input (told the primitives run so "
         "far; same recipe and budget) into planner/seed<N>-progress, and evaluate HDR-IL again "
         "with it (rows hdr_il+progress)",
+    )
+    rp.add_argument(
+        "--executions",
+        type=int,
+        default=1,
+        metavar="K",
+        help="execute every start K times in every evaluation, the others jittered by a "
+        "micrometre (hdril evaluate --executions): each row's mean success fraction (default 1)",
     )
     rp.set_defaults(func=cmd_reproduce)
     return parser

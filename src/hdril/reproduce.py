@@ -165,6 +165,7 @@ class ReproduceRequest:
     pushes: int | None = None  # push seed: every row evaluated a second time under pushes
     recipes: Path | None = None  # another run's tuned/ folder: its recipes instead of tuning
     progress_planner: bool = False  # also a planner with progress_input, and HDR-IL's row with it
+    executions: int = 1  # each start executed this many times, jittered (hdril evaluate)
 
     @property
     def train_seeds(self) -> tuple[int, ...]:
@@ -204,6 +205,8 @@ class ReproduceRequest:
             args += ["--recipes", str(self.recipes)]
         if self.progress_planner:
             args.append("--progress-planner")
+        if self.executions != 1:
+            args += ["--executions", str(self.executions)]
         return shlex.join(args)
 
     def check(self) -> None:
@@ -243,6 +246,8 @@ class ReproduceRequest:
                 raise HdrilError(f"--steps {name}={steps}: expected a positive step count")
             if name in self.budgets:
                 raise HdrilError(f"--steps {name} and --budget {name}: give one budget per model")
+        if not 1 <= self.executions <= 1000:
+            raise HdrilError(f"--executions must be between 1 and 1000, got {self.executions}")
         if self.tune is not None and not 1 <= self.tune <= 10_000:
             raise HdrilError(f"--tune must be between 1 and 10000 trials, got {self.tune}")
         if self.tune_budget is not None and not _is_duration(self.tune_budget):
@@ -726,12 +731,14 @@ class Reproduction:
         req = self.request
 
         def common(seed: int) -> list[str]:
+            repeated = [] if req.executions == 1 else ["--executions", str(req.executions)]
             return [
                 "--test", str(self.test_path),
                 "--workers", str(req.workers),
                 "--samples", str(req.samples),
                 "--seed", str(seed),
                 "--gifs", str(req.gifs),
+                *repeated,
             ]  # fmt: skip
 
         def best(name: str, seed: int | None = None) -> str:
@@ -909,6 +916,15 @@ class Reproduction:
                 f"Per {group_by}: {results.HAND_ERROR_MEANING}.",
                 "",
                 hands,
+            ]
+        repeated = results.repeated_markdown(runs)
+        if repeated:
+            lines += [
+                "## Success over repeated executions",
+                "",
+                f"Per row: {results.REPEATED_MEANING}.",
+                "",
+                repeated,
             ]
         lines += self.paired_section(units, paired)
         lines += [

@@ -42,3 +42,19 @@ def test_a_bad_job_is_named_before_any_worker_starts(table_lift_demos) -> None:
     with pytest.raises(HdrilError, match="generator_config"):
         execute_many(object(), jobs)
     assert execute_many(table_lift_demos.meta, [], workers=2) == []
+
+
+def test_jitters_reach_the_workers_one_per_job(table_lift_demos) -> None:
+    from hdril.control import TargetJitter
+
+    jobs = jobs_of(table_lift_demos, [0, 1])
+    jitters = [TargetJitter(7, 1e-4), None]
+    one = execute_many(table_lift_demos.meta, jobs, workers=1, jitters=jitters)
+    two = execute_many(table_lift_demos.meta, jobs, workers=2, jitters=jitters)
+    plain = execute_many(table_lift_demos.meta, jobs, workers=1)
+    for a, b in zip(one, two):
+        np.testing.assert_array_equal(a.states, b.states)
+    assert not np.array_equal(one[0].states, plain[0].states)  # jittered
+    np.testing.assert_array_equal(one[1].states, plain[1].states)  # None: as given
+    with pytest.raises(HdrilError, match="1 jitters for 2 rollout jobs"):
+        execute_many(table_lift_demos.meta, jobs, jitters=jitters[:1])

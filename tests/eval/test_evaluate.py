@@ -271,3 +271,73 @@ def test_pushed_evaluations_record_each_push_and_say_so_in_the_label(
         evaluate(EvaluationRequest(test_path=table_lift_test, out=tmp_path / "x", pushes=0))
     with pytest.raises(HdrilError, match="--pushes must be"):
         evaluate(EvaluationRequest(test_path=wide, out=tmp_path / "y", pushes=-1))
+
+
+def test_repeated_executions_record_each_start_s_outcomes_and_their_mean(
+    trained: dict[str, Path], table_lift_test: Path, tmp_path: Path, monkeypatch
+) -> None:
+    """``--executions 3``: the first execution is the single one, the others are jittered with
+    their own seeds (open loop and re-planned), and the summary is their mean."""
+    from hdril.control import parallel
+    from hdril.eval import closed_loop
+
+    seen_open, seen_replanned = [], []
+    rollout, replan_rollout = parallel._rollout, closed_loop.replan_rollout
+
+    def spy_rollout(executor, job, push=None, jitter=None):
+        seen_open.append(None if jitter is None else jitter.seed)
+        return rollout(executor, job, push, jitter)
+
+    def spy_replan(executor, projector, job):
+        seen_replanned.append(None if job.jitter is None else job.jitter.seed)
+        return replan_rollout(executor, projector, job)
+
+    monkeypatch.setattr(parallel, "_rollout", spy_rollout)
+    monkeypatch.setattr(closed_loop, "replan_rollout", spy_replan)
+    ckpt, planner = trained["resint_multi"], trained["planner"]
+    common = dict(test_path=table_lift_test, checkpoint=ckpt, planner=planner, samples=2)
+    once = evaluate(EvaluationRequest(out=tmp_path / "once", max_starts=2, **common))
+    assert once["repeated"] is None and "executions" not in once["rollouts"][0]
+    assert seen_open == [None, None] and seen_replanned == [None, None]
+    seen_open.clear(), seen_replanned.clear()
+    out = tmp_path / "thrice"
+    result = evaluate(EvaluationRequest(out=out, max_starts=2, executions=3, **common))
+    # 2 starts as predicted, then 2 x 2 jittered, each with a seed of its own
+    assert (
+        seen_open[:2] == [None, None] and len(set(seen_open[2:])) == 4 and None not in seen_open[2:]
+    )
+    assert seen_replanned[:2] == [None, None] and len(set(seen_replanned[2:])) == 4
+    for single, repeated in zip(once["rollouts"], result["rollouts"]):
+        assert len(repeated["executions"]) == len(repeated["replanned_executions"]) == 3
+        assert repeated["executions"][0] == single["success"] == repeated["success"]
+        assert repeated["replanned_executions"][0] == single["replanned_success"]
+    for mode, key in (("open_loop", "executions"), ("replanned", "replanned_executions")):
+        summary = result["repeated"][mode]
+        outcomes = [r[key] for r in result["rollouts"]]
+        assert summary["successes"] == sum(map(sum, outcomes))
+        assert summary["executions"] == 3 and summary["starts"] == 2
+        assert summary["unsettled"] == sum(len(set(o)) > 1 for o in outcomes)
+        assert summary["jitter_m"] == 1e-6
+    run = results.load_run(out)
+    assert run.repeated_open_loop.successes == result["repeated"]["open_loop"]["successes"]
+    assert run.rollouts[0].executions == tuple(result["rollouts"][0]["executions"])
+    assert results.load_run(tmp_path / "once").repeated_open_loop is None
+    assert "Success over repeated executions" in (out / "evaluation.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"executions": 0}, "--executions must be between 1 and 1000"),
+        ({"jitter_m": 0.0}, r"--jitter must be a number of metres in \(0, 0.001\]"),
+        ({"jitter_m": float("nan")}, "--jitter must be"),
+        ({"jitter_m": 0.01}, "a disturbance is a push"),
+    ],
+)
+def test_bad_repeated_execution_settings_are_named(
+    changes: dict, message: str, table_lift_test: Path, tmp_path: Path
+) -> None:
+    request = EvaluationRequest(test_path=table_lift_test, out=tmp_path / "x", **changes)
+    with pytest.raises(HdrilError, match=message):
+        evaluate(request)
+    assert not (tmp_path / "x").exists()

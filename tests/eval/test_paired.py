@@ -11,10 +11,14 @@ import pytest
 from hdril.cli import main as hdril
 from hdril.errors import HdrilError
 from hdril.eval.paired import (
+    PairedFractions,
     PairedSuccess,
     compare_dirs,
+    comparison_markdown,
     mcnemar_exact,
+    pair_repeated,
     pair_runs,
+    paired_fractions,
     paired_success,
     pool,
 )
@@ -193,3 +197,56 @@ def test_two_evaluations_of_one_seed_are_not_paired(tmp_path: Path) -> None:
     )
     (only,) = against_reference("hdr_il", [("hdr_il", 0, hdr), ("hdr_il", 0, again)])
     assert only["row"] == "hdr_il" and "two evaluations of training seed 0" in only["not_paired"]
+
+
+def test_paired_fractions_are_the_mean_difference_with_a_normal_interval() -> None:
+    a = [[True, True], [False, False], [True, False], [True, True]]
+    b = [[False, False], [False, False], [True, True], [True, False]]
+    p = paired_fractions(a, b)
+    differences = [1.0, 0.0, -0.5, 0.5]
+    mean = sum(differences) / 4
+    sd = math.sqrt(sum((d - mean) ** 2 for d in differences) / 3)
+    assert (p.starts, p.executions) == (4, 2) and p.difference == pytest.approx(0.25)
+    assert p.standard_error == pytest.approx(sd / 2)
+    low, high = p.ci95
+    assert low == pytest.approx(0.25 - 1.959964 * sd / 2, abs=1e-6)
+    assert high == pytest.approx(0.25 + 1.959964 * sd / 2, abs=1e-6)
+    assert p.p_value == pytest.approx(math.erfc(0.25 / (sd / 2) / math.sqrt(2)))
+    # one execution each: the same mean difference as the tally of the first outcomes
+    first = paired_fractions([o[:1] for o in a], [o[:1] for o in b])
+    assert first.difference == paired_success([o[0] for o in a], [o[0] for o in b]).difference
+    pooled = p + p
+    assert pooled.starts == 8 and pooled.difference == pytest.approx(0.25)
+    assert pooled.standard_error < p.standard_error
+    assert PairedFractions(3, 0.0, 0.0, 2).p_value == 1.0  # all ties
+    with pytest.raises(HdrilError, match="cannot pool 2 executions per start with 1"):
+        p + first
+    with pytest.raises(HdrilError, match="same number of executions"):
+        paired_fractions([[True], [True, False]], [[True], [True]])
+
+
+def test_compare_dirs_adds_the_repeated_executions_where_both_rows_have_them(
+    tmp_path: Path,
+) -> None:
+    def repeated(path: Path, executions: list[list[bool]]) -> Path:
+        data = json.loads((path / "evaluation.json").read_text())
+        for rollout, outcomes in zip(data["rollouts"], executions):
+            rollout["executions"] = outcomes
+        (path / "evaluation.json").write_text(json.dumps(data))
+        return path
+
+    a = repeated(
+        _eval(tmp_path, "a", [True, False, True]), [[True, True], [False, True], [True, False]]
+    )
+    b = repeated(
+        _eval(tmp_path, "b", [False, False, True]), [[False, False], [False, False], [True, True]]
+    )
+    once = _eval(tmp_path, "c", [False, False, True])
+    p = pair_repeated(load_run(a), load_run(b))
+    assert p.difference == pytest.approx((1.0 + 0.5 - 0.5) / 3)
+    assert pair_repeated(load_run(a), load_run(once)) is None
+    comparison = compare_dirs([a, a], [b, b], ("open_loop",))
+    pooled = comparison["open_loop"]["repeated"]["pooled"]
+    assert pooled["starts"] == 6 and pooled["difference"] == pytest.approx(1 / 3)
+    assert "### open loop, over repeated executions" in comparison_markdown(comparison)
+    assert "repeated" not in compare_dirs([a], [once], ("open_loop",))["open_loop"]

@@ -24,7 +24,7 @@ from hdril.eval.results import (
     wilson_interval,
     write_evaluation,
 )
-from hdril.eval.stats import Rate
+from hdril.eval.stats import Rate, RepeatedRate
 from hdril.report.tables import comparison_tables, format_rate
 from tests.report.fabricate import fabricate_eval_dir, write_train_run
 
@@ -121,6 +121,27 @@ def test_wilson_interval() -> None:
     assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
+def test_repeated_rate_is_the_mean_of_each_start_s_fraction_with_a_conservative_interval() -> None:
+    outcomes = [
+        [True, True, True],
+        [True, False, True],
+        [False, False, False],
+        [False, True, False],
+    ]
+    rate = RepeatedRate.from_outcomes(outcomes, 1e-6)
+    assert (rate.executions, rate.starts, rate.successes, rate.unsettled) == (3, 4, 6, 2)
+    assert rate.rate == pytest.approx(0.5)
+    # Wilson's interval at the number of starts, on the mean fraction: 2 of 4 here
+    assert rate.ci95 == pytest.approx(wilson_interval(2, 4))
+    # one execution each is the plain Wilson interval of the outcomes
+    single = RepeatedRate.from_outcomes([[o[0]] for o in outcomes], 1e-6)
+    assert single.ci95 == wilson_interval(2, 4) and single.unsettled == 0
+    assert RepeatedRate.from_outcomes([[True] * 3] * 4, 1e-6).ci95 == wilson_interval(4, 4)
+    with pytest.raises(ValueError, match="the same number of executions"):
+        RepeatedRate.from_outcomes([[True], [True, False]], 1e-6)
+    assert rate.to_dict()["ci95"] == list(rate.ci95)
+
+
 def test_missing_ci_and_nan_errors(tmp_path: Path) -> None:
     d = fabricate_eval_dir(tmp_path, "x", label="X", variant="gru_gru", projections=False)
     data = json.loads((d / "evaluation.json").read_text())
@@ -182,8 +203,22 @@ def test_bad_directories(tmp_path: Path) -> None:
         ({"planner_confusion": {"labels": ["a"], "matrix": [[1, 2]]}}, "expected 1 x same"),
         ({"num_starts": "many"}, "'num_starts' must be a number"),
         ({"checkpoint": 3}, "'checkpoint' must be a path string"),
+        ({"repeated": [1]}, "'repeated' must be an object or null"),
+        (
+            {"repeated": {"open_loop": {"executions": 3, "jitter_m": 1e-6, "starts": 2,
+                                        "successes": 7, "unsettled": 0}}},
+            r"repeated\.open_loop: 7 successes of 3 executions of 2 starts is impossible",
+        ),
+        (
+            {"repeated": {"open_loop": {"executions": 3, "starts": 2, "successes": 1}}},
+            r"repeated\.open_loop: missing field 'unsettled'",
+        ),
+        (
+            {"rollouts": [{"index": 0, "success": True, "executions": [True, 1]}]},
+            r"rollouts\[0\]: 'executions' must be a non-empty list of true/false outcomes",
+        ),
     ],
-)
+)  # fmt: skip
 def test_bad_evaluation_json(tmp_path: Path, change: dict, message: str | None) -> None:
     d = fabricate_eval_dir(tmp_path, "x", label="X", variant="gru_gru", projections=False)
     data = json.loads((d / "evaluation.json").read_text())

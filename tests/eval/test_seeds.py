@@ -132,3 +132,29 @@ def test_the_error_between_the_hands_over_seeds_only_when_every_seed_measured_it
     assert table[2].startswith(hdr_il)
     assert table[3].startswith("| Ridge | — | 0.50 | 0.50 | 0.50 | — |")
     assert "between hands" not in seed_table(aggregate([older]))
+
+
+def test_repeated_success_over_seeds_only_when_every_seed_ran_as_many_executions() -> None:
+    def repeated(rate: float, executions: int = 4, unsettled: int = 2) -> dict:
+        entry = {"executions": executions, "rate": rate, "unsettled": unsettled}
+        return {"repeated": {"open_loop": entry, "replanned": None}}
+
+    both = [
+        SeedResult("hdr_il", 0, _result([1.0, 4.0], 6, label="HDR-IL") | repeated(0.5)),
+        SeedResult("hdr_il", 1, _result([2.0, 4.0], 8, label="HDR-IL") | repeated(0.7, 4, 1)),
+    ]
+    (row,) = aggregate(both)
+    assert row["repeated"]["open_loop"]["mean"] == pytest.approx(0.6)
+    assert row["repeated"]["open_loop"]["sd"] == pytest.approx(np.sqrt(0.02))
+    assert row["repeated"]["open_loop"]["unsettled"] == [2, 1]
+    assert row["repeated"]["replanned"] is None
+    other_count = [both[0], SeedResult("hdr_il", 1, _result([2.0, 4.0], 8) | repeated(0.7, 3))]
+    assert aggregate(other_count)[0]["repeated"]["open_loop"] is None
+    unmeasured = [both[0], SeedResult("hdr_il", 1, _result([2.0, 4.0], 8))]
+    assert aggregate(unmeasured)[0]["repeated"]["open_loop"] is None
+    table = seed_table([row]).splitlines()
+    assert (
+        "| re-planned % | open loop, repeated % | re-planned, repeated % | planner % |" in table[0]
+    )
+    assert table[2].endswith("| 70.0 ± 14.1 | — | 60.0 ± 14.1 | — | — |")
+    assert "repeated" not in seed_table(aggregate(unmeasured))

@@ -231,3 +231,20 @@ def test_the_error_between_the_hands_is_tabled_where_it_was_measured(tmp_path: P
     assert comparison_tables(runs[2:], "between_hands") == []
     page = write_report(runs[2:], tmp_path / "none", ReportOptions(attention=False))
     assert 'id="hand-errors' not in page.path.read_text()
+
+
+def test_repeated_executions_get_their_own_table_where_measured(tmp_path: Path) -> None:
+    study = tmp_path / "study"
+    entry = {"executions": 4, "jitter_m": 1e-6, "starts": 3, "successes": 9, "unsettled": 2}
+    fabricate_eval_dir(
+        study, "a", label="A", variant="gru_gru", gifs=0,
+        overrides={"repeated": {"open_loop": entry, "replanned": None}},
+    )  # fmt: skip
+    fabricate_eval_dir(study, "b", label="B", variant="res", gifs=0)
+    runs = load_runs([study])
+    page = write_report(runs, tmp_path / "out", ReportOptions(attention=False)).path.read_text()
+    assert 'id="repeated-table"' in page
+    assert "<th>A</th><td>4 × 3</td><td>75 % [" in page and "2 unsettled" in page
+    assert "<th>B</th><td>" not in page.split('id="repeated-table"')[1].split("</table>")[0]
+    page = write_report(runs[1:], tmp_path / "none", ReportOptions(attention=False))
+    assert 'id="repeated-table"' not in page.path.read_text()

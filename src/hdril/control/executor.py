@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from hdril.control.jitter import TargetJitter
 from hdril.control.tracking import ArmTracker, Tracking
 from hdril.envs.bimanual import BimanualEnv, check_parameters, make_action, with_ik_iterations
 from hdril.errors import HdrilError
@@ -170,6 +171,7 @@ class TrajectoryExecutor:
         self._clock = _Clock()
         self._trackers = [ArmTracker(tracking, self._gain) for _ in range(GRIPPERS)]
         self._ready = False
+        self._jitter: tuple[np.random.Generator, float] | None = None
         self.push: Push | None = None
         self.pushed = False  # whether ``push`` has been applied since the last reset
 
@@ -195,11 +197,14 @@ class TrajectoryExecutor:
         return cls.from_config(meta.generator_config, **kwargs)
 
     # -- stepwise API ------------------------------------------------------------------------
-    def reset(self, parameters: Any, push: Push | None = None) -> None:
+    def reset(
+        self, parameters: Any, push: Push | None = None, jitter: TargetJitter | None = None
+    ) -> None:
         """Rebuild the world and place the objects at the start given by ``parameters``.
 
         ``push`` (``hdril.sim.pushes``) displaces an object before the tick it names, counted
-        in executions of its primitive as the gripper schedule is.
+        in executions of its primitive as the gripper schedule is. ``jitter``
+        (``hdril.control.jitter``) moves every commanded gripper position run after this reset.
         """
         if push is not None:
             if push.entity not in self.task.object_names:
@@ -212,6 +217,7 @@ class TrajectoryExecutor:
         self.env.reset(options={"parameters": check_parameters(self.task, parameters)})
         self.push = push
         self.pushed = False
+        self._jitter = None if jitter is None else (jitter.generator(), jitter.scale_m)
         self.frames = []
         self._states = []
         self._clock = _Clock()
@@ -223,6 +229,9 @@ class TrajectoryExecutor:
         if not self._ready:
             raise HdrilError("reset(parameters) must be called before run()")
         positions, orientations = check_targets(self.task, targets, primitives)
+        if self._jitter is not None:
+            rng, scale = self._jitter
+            positions = positions + rng.normal(0.0, scale, positions.shape)
         primitives = np.asarray(primitives)
         out = np.empty((positions.shape[0], self.env.observation_space["state"].shape[0]))
         box = self.env.action_space
@@ -276,10 +285,15 @@ class TrajectoryExecutor:
 
     # -- whole trajectories ------------------------------------------------------------------
     def execute(
-        self, parameters: Any, targets: Any, primitives: Any, push: Push | None = None
+        self,
+        parameters: Any,
+        targets: Any,
+        primitives: Any,
+        push: Push | None = None,
+        jitter: TargetJitter | None = None,
     ) -> RolloutResult:
         """``reset`` + ``run`` + ``outcome`` for one start and one whole trajectory."""
-        self.reset(parameters, push)
+        self.reset(parameters, push, jitter)
         states = self.run(targets, primitives)
         verdict = self.outcome()
         frames = list(self.frames) if self.render else None

@@ -23,6 +23,7 @@ from hdril.control.executor import (
     check_parameters,
     check_targets,
 )
+from hdril.control.jitter import TargetJitter
 from hdril.control.tracking import Tracking
 from hdril.errors import HdrilError
 from hdril.sim.pushes import Push
@@ -89,12 +90,17 @@ def _init_worker(spec: ExecutorSpec) -> None:
     _executor = spec.build()
 
 
-def _rollout(executor: TrajectoryExecutor, job: Job, push: Push | None = None) -> RolloutResult:
+def _rollout(
+    executor: TrajectoryExecutor,
+    job: Job,
+    push: Push | None = None,
+    jitter: TargetJitter | None = None,
+) -> RolloutResult:
     _, parameters, targets, primitives = job
-    return executor.execute(parameters, targets, primitives, push)
+    return executor.execute(parameters, targets, primitives, push, jitter)
 
 
-def _work(item: tuple[Job, Push | None]) -> RolloutResult:
+def _work(item: tuple[Job, Push | None, TargetJitter | None]) -> RolloutResult:
     assert _executor is not None
     return _rollout(_executor, *item)
 
@@ -110,12 +116,14 @@ def execute_many(
     tracking: Tracking | None = None,
     progress: ProgressFn | None = None,
     pushes: Sequence[Push | None] | None = None,
+    jitters: Sequence[TargetJitter | None] | None = None,
 ) -> list[RolloutResult]:
     """Execute every job (index, parameters, targets, primitives); results in job order.
 
     ``meta`` is a dataset's ``DatasetMeta`` (or its ``generator_config``): the simulator is the
     one the data was generated with. ``workers`` > 1 runs the rollouts in that many processes.
-    ``pushes``, one per job (None: that job undisturbed), disturb the rollouts.
+    ``pushes``, one per job (None: that job undisturbed), disturb the rollouts; ``jitters``, one
+    per job (None: that job's targets as given), move their commanded positions.
     """
     if workers < 1:
         raise HdrilError(f"workers must be at least 1, got {workers}")
@@ -125,7 +133,10 @@ def execute_many(
     pushes = [None] * len(jobs) if pushes is None else list(pushes)
     if len(pushes) != len(jobs):
         raise HdrilError(f"{len(pushes)} pushes for {len(jobs)} rollout jobs; give one per job")
-    items = list(zip(jobs, pushes))
+    jitters = [None] * len(jobs) if jitters is None else list(jitters)
+    if len(jitters) != len(jobs):
+        raise HdrilError(f"{len(jitters)} jitters for {len(jobs)} rollout jobs; give one per job")
+    items = list(zip(jobs, pushes, jitters))
     spec = ExecutorSpec(config, render=render, camera=camera, tracking=tracking)
     results: list[RolloutResult] = []
     if not jobs:
@@ -133,8 +144,8 @@ def execute_many(
     if workers == 1 or len(jobs) == 1:
         executor = spec.build()
         try:
-            for job, push in items:
-                results.append(_rollout(executor, job, push))
+            for item in items:
+                results.append(_rollout(executor, *item))
                 if progress:
                     progress(len(results), len(jobs))
         finally:

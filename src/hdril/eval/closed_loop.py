@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hdril.control import TrajectoryExecutor
+from hdril.control import TargetJitter, TrajectoryExecutor
 from hdril.data.schema import DatasetMeta
 from hdril.eval.projection import Projector
 from hdril.models.loading import load_checkpoint
@@ -32,6 +32,7 @@ class ReplanJob:
     seed: int
     push: Push | None = None  # a disturbance during execution (hdril.sim.pushes)
     sequence: int = 0  # the start's true primitive order: what runs without a planner
+    jitter: TargetJitter | None = None  # moves every commanded position (hdril.control.jitter)
 
 
 @dataclass
@@ -49,7 +50,7 @@ def replan_rollout(
     """Execute one start, re-projecting each primitive from the simulator's actual states."""
     projector.reseed(job.seed)
     projector.use_sequence(job.sequence)
-    executor.reset(job.parameters, job.push)
+    executor.reset(job.parameters, job.push, job.jitter)
     observed = np.asarray(job.observed, dtype=np.float64)
     k = len(observed)
     choice = projector.choose(observed, ())

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
+import math
 import shlex
 import sys
 import time
@@ -30,7 +31,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from hdril.control import execute_many
+from hdril.control import DEFAULT_JITTER_M, execute_many, execution_jitter
 from hdril.control.executor import RolloutResult
 from hdril.data.reader import DemoDataset, require_finite
 from hdril.data.schema import DatasetMeta
@@ -40,7 +41,7 @@ from hdril.eval import results
 from hdril.eval.closed_loop import ReplanJob, ReplanResult, replan_many
 from hdril.eval.hands import hand_error_table
 from hdril.eval.projection import Chooser, Projection, Projector, planner_accuracy
-from hdril.eval.stats import Rate
+from hdril.eval.stats import Rate, RepeatedRate
 from hdril.models import catalog
 from hdril.models.base import DynamicsModel
 from hdril.models.baselines import TrajectoryBaseline
@@ -59,6 +60,9 @@ class EvaluationRequest:
     ``checkpoint`` None evaluates the expert's recorded trajectories. ``gifs`` renders the first
     N rollouts (open loop, or re-planned when that mode runs). ``max_starts`` uses the first N
     test demos (quick runs). Seeds: start ``i`` draws its latent samples from ``seed + index``.
+    ``executions`` > 1 executes every start that many times, open loop and re-planned, the first
+    as predicted and each other with its targets jittered by ``jitter_m`` (a seeded normal draw
+    per position coordinate, ``hdril.control.jitter``): each start's success fraction.
     """
 
     test_path: Path
@@ -75,6 +79,8 @@ class EvaluationRequest:
     task: str | None = None
     pushes: int | None = None  # push seed (hdril.sim.pushes); None: undisturbed execution
     planner_orders: PlannerOrders = "free"  # what the planner may choose (Projector)
+    executions: int = 1
+    jitter_m: float = DEFAULT_JITTER_M
     command: str = field(default_factory=lambda: shlex.join(["hdril", *sys.argv[1:]]))
 
     def check(self) -> None:
@@ -88,6 +94,13 @@ class EvaluationRequest:
             raise HdrilError(f"--seed must be between 0 and {2**32 - 1}, got {self.seed}")
         if self.pushes is not None and not 0 <= self.pushes <= 2**32 - 1:
             raise HdrilError(f"--pushes must be between 0 and {2**32 - 1}, got {self.pushes}")
+        if not 1 <= self.executions <= 1000:
+            raise HdrilError(f"--executions must be between 1 and 1000, got {self.executions}")
+        if not (math.isfinite(self.jitter_m) and 0 < self.jitter_m <= MAX_JITTER_M):
+            raise HdrilError(
+                f"--jitter must be a number of metres in (0, {MAX_JITTER_M}], got {self.jitter_m} "
+                "(a jitter is meant to be far below any model's error; a disturbance is a push)"
+            )
         if self.max_starts is not None and self.max_starts < 1:
             raise HdrilError(f"--max-starts must be at least 1, got {self.max_starts}")
         if self.planner is not None and self.checkpoint is None:
@@ -101,6 +114,9 @@ class EvaluationRequest:
             raise HdrilError(
                 f"--planner-orders {self.planner_orders} constrains a planner: pass --planner"
             )
+
+
+MAX_JITTER_M = 1e-3  # a millimetre: beyond it a jitter would be a disturbance of its own
 
 
 # What a dynamics checkpoint may hold: a learned variant, or a closed-form baseline.
@@ -202,6 +218,9 @@ class Executed:
     replanned: list[ReplanResult] | None
     frames: dict[int, list[np.ndarray]]  # test index -> GIF frames
     pushes: list[Push] | None = None  # per start, what disturbed it (``--pushes``)
+    # per start, the outcome of every execution (``--executions``), the first the one above
+    repeated_open_loop: list[list[bool]] | None = None
+    repeated_replanned: list[list[bool]] | None = None
 
 
 def push_rule_of(meta: DatasetMeta) -> PushRule:
@@ -326,34 +345,32 @@ def execute(
             pushes=pushes,
         )
     )
-    replanned = None
-    if request.replan and p.model is not None and p.model.per_primitive:
-        assert request.checkpoint is not None
-        replan_jobs = [
-            ReplanJob(
-                int(p.index[i]),
-                p.parameters[i],
-                p.demos[i, : p.spec.observed],
-                request.seed + int(p.index[i]),
-                None if pushes is None else pushes[i],
-                int(p.sequence[i]),
-            )
-            for i in range(p.num_starts)
+    replans = request.replan and p.model is not None and p.model.per_primitive
+    replanned = _replan(request, p, pushes, 0, _stage(progress, "re-planned")) if replans else None
+    repeated_open_loop = repeated_replanned = None
+    if request.executions > 1:
+        repeated_open_loop = [[bool(r.success)] for r in open_loop]
+        extra = range(1, request.executions)
+        jitters = [
+            execution_jitter(request.seed, int(i), e, request.jitter_m)
+            for e in extra
+            for i in p.index
         ]
-        replanned = []
-        for result in replan_many(
+        again = execute_many(
             meta,
-            request.checkpoint,
-            request.planner,
-            replan_jobs,
-            samples=request.samples,
-            seed=request.seed,
+            jobs * len(extra),
             workers=request.workers,
-            planner_orders=request.planner_orders,
-        ):
-            replanned.append(result)
-            if progress:
-                progress("re-planned", len(replanned), p.num_starts)
+            progress=_stage(progress, "open loop, jittered"),
+            pushes=None if pushes is None else pushes * len(extra),
+            jitters=jitters,
+        )
+        for k, result in enumerate(again):
+            repeated_open_loop[k % p.num_starts].append(bool(result.success))
+        if replanned is not None:
+            repeated_replanned = [[bool(r.success)] for r in replanned]
+            stage = _stage(progress, "re-planned, jittered")
+            for k, result in enumerate(_replan(request, p, pushes, extra, stage)):
+                repeated_replanned[k % p.num_starts].append(bool(result.success))
     frames: dict[int, list[np.ndarray]] = {}
     if request.gifs:
         rendered = execute_many(
@@ -367,7 +384,48 @@ def execute(
         for job, result in zip(jobs, rendered):
             if result.frames:
                 frames[job[0]] = result.frames
-    return Executed(open_loop, replanned, frames, pushes)
+    return Executed(open_loop, replanned, frames, pushes, repeated_open_loop, repeated_replanned)
+
+
+def _replan(
+    request: EvaluationRequest,
+    p: Projected,
+    pushes: list[Push] | None,
+    executions: int | range,
+    progress: Callable[[int, int], None] | None,
+) -> list[ReplanResult]:
+    """Re-planned rollouts of every start, once per execution number in ``executions`` (0: as
+    predicted; others jittered), in execution-major order."""
+    assert request.checkpoint is not None
+    numbers = range(executions, executions + 1) if isinstance(executions, int) else executions
+    replan_jobs = [
+        ReplanJob(
+            int(p.index[i]),
+            p.parameters[i],
+            p.demos[i, : p.spec.observed],
+            request.seed + int(p.index[i]),
+            None if pushes is None else pushes[i],
+            int(p.sequence[i]),
+            execution_jitter(request.seed, int(p.index[i]), e, request.jitter_m),
+        )
+        for e in numbers
+        for i in range(p.num_starts)
+    ]
+    out: list[ReplanResult] = []
+    for result in replan_many(
+        p.meta,
+        request.checkpoint,
+        request.planner,
+        replan_jobs,
+        samples=request.samples,
+        seed=request.seed,
+        workers=request.workers,
+        planner_orders=request.planner_orders,
+    ):
+        out.append(result)
+        if progress:
+            progress(len(out), len(replan_jobs))
+    return out
 
 
 def record(
@@ -413,6 +471,10 @@ def record(
             entry["replanned_sequence"] = [spec.primitive_names[q] for q in replanned[i].sequence]
         if executed.pushes is not None:
             entry["push"] = executed.pushes[i].to_dict()
+        if executed.repeated_open_loop is not None:
+            entry["executions"] = executed.repeated_open_loop[i]
+            if executed.repeated_replanned is not None:
+                entry["replanned_executions"] = executed.repeated_replanned[i]
         rollouts.append(entry)
     success = {
         "open_loop": Rate(sum(r.success for r in open_loop), n).to_dict(),
@@ -420,6 +482,14 @@ def record(
         if replanned is None
         else Rate(sum(r.success for r in replanned), n).to_dict(),
     }
+    repeated = None
+    if executed.repeated_open_loop is not None:
+        both = (executed.repeated_open_loop, executed.repeated_replanned)
+        open_rate, replanned_rate = (
+            None if o is None else RepeatedRate.from_outcomes(o, request.jitter_m).to_dict()
+            for o in both
+        )
+        repeated = {"open_loop": open_rate, "replanned": replanned_rate}
     pushes = None
     notes = [] if request.planner_orders == "free" else [f"{request.planner_orders} orders"]
     if getattr(planner, "reads_progress", False):
@@ -449,6 +519,8 @@ def record(
         "errors_by_primitive": by_primitive,
         "errors_between_hands": between_hands,
         "success": success,
+        # --executions: each start's success fraction over jittered executions; None: one each
+        "repeated": repeated,
         # where the executed primitive order comes from: what chose it (the planner, or its
         # baseline), or "true": the start's own order, given rather than predicted
         "order_source": catalog.variant_of(planner) if planner is not None else "true",

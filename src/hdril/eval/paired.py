@@ -23,7 +23,7 @@ from typing import Any, Literal
 
 from hdril.errors import HdrilError
 from hdril.eval.results import EvalRun
-from hdril.eval.stats import wilson_interval
+from hdril.eval.stats import Z_95, wilson_interval
 
 Mode = Literal["open_loop", "replanned"]
 MODES: tuple[Mode, ...] = ("open_loop", "replanned")
@@ -120,6 +120,85 @@ def mcnemar_exact(only_a: int, only_b: int) -> float:
     return min(1.0, 2 * tail / 2**m)
 
 
+@dataclass(frozen=True)
+class PairedFractions:
+    """Rows A and B on the same starts, each start executed several times (``--executions``):
+    the mean over starts of A's success fraction minus B's, from the sums of the per-start
+    differences (so pairs pool by adding them up).
+
+    Each start's difference lies in [-1, 1]; over a few hundred starts their mean is close to
+    normal, so the interval is the mean ± 1.96 standard errors (sample s.d. over starts) and
+    the p-value the two-sided normal one of a paired test of zero difference.
+    """
+
+    starts: int
+    total: float  # sum over starts of (A's fraction - B's)
+    total_squares: float  # sum of its squares
+    executions: int
+
+    @property
+    def difference(self) -> float:
+        return self.total / self.starts
+
+    @property
+    def standard_error(self) -> float:
+        n = self.starts
+        if n < 2:
+            return math.inf
+        variance = max(0.0, (self.total_squares - self.total * self.total / n) / (n - 1))
+        return math.sqrt(variance / n)
+
+    @property
+    def ci95(self) -> tuple[float, float]:
+        half = Z_95 * self.standard_error
+        return max(-1.0, self.difference - half), min(1.0, self.difference + half)
+
+    @property
+    def p_value(self) -> float:
+        se = self.standard_error
+        if se == 0:
+            return 1.0 if self.difference == 0 else 0.0
+        return math.erfc(abs(self.difference) / se / math.sqrt(2))
+
+    def __add__(self, other: PairedFractions) -> PairedFractions:
+        if other.executions != self.executions:
+            raise HdrilError(
+                f"cannot pool {self.executions} executions per start with {other.executions}"
+            )
+        return PairedFractions(
+            self.starts + other.starts,
+            self.total + other.total,
+            self.total_squares + other.total_squares,
+            self.executions,
+        )
+
+    def to_dict(self) -> dict[str, object]:
+        low, high = self.ci95
+        return {
+            "starts": self.starts,
+            "executions": self.executions,
+            "difference": self.difference,
+            "ci95": [low, high],
+            "p_value": self.p_value,
+            "total": self.total,
+            "total_squares": self.total_squares,
+        }
+
+
+def paired_fractions(a: Sequence[Sequence[bool]], b: Sequence[Sequence[bool]]) -> PairedFractions:
+    """Two rows' repeated outcomes on the same starts (``a[i]``: start i's executions under A)."""
+    if len(a) != len(b) or not a:
+        raise HdrilError(f"paired outcomes need the same starts: {len(a)} against {len(b)}")
+    counts = {len(o) for o in (*a, *b)}
+    if len(counts) != 1:
+        raise HdrilError(f"every start needs the same number of executions, got {sorted(counts)}")
+    (executions,) = counts
+    differences = [(sum(x) - sum(y)) / executions for x, y in zip(a, b)]
+    return PairedFractions(
+        len(differences), sum(differences), sum(d * d for d in differences), executions
+    )
+
+
 def pool(pairs: Sequence[PairedSuccess]) -> PairedSuccess:
     """The tallies of several pairs (e.g. training seeds) added up."""
     if not pairs:
@@ -154,11 +233,18 @@ def _outcomes(run: EvalRun, mode: Mode) -> dict[int, bool]:
     return {r.index: bool(r.replanned_success) for r in run.rollouts}
 
 
-def pair_runs(a: EvalRun, b: EvalRun, mode: Mode = "open_loop") -> PairedSuccess:
-    """Two evaluations' outcomes paired start by start. They must be of the same task, test
-    file, starts and pushes: otherwise their starts are not the same trials."""
-    if mode not in MODES:
-        raise HdrilError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+def _repeated_outcomes(run: EvalRun, mode: Mode) -> dict[int, tuple[bool, ...]] | None:
+    """Start -> every execution's outcome, where ``run`` executed each start several times."""
+    key = "executions" if mode == "open_loop" else "replanned_executions"
+    outcomes = {r.index: getattr(r, key) for r in run.rollouts}
+    if not outcomes or any(o is None for o in outcomes.values()):
+        return None
+    return outcomes  # type: ignore[return-value]
+
+
+def _check_paired(a: EvalRun, b: EvalRun, starts_a: set[int], starts_b: set[int]) -> None:
+    """The two evaluations must be of the same task, test file, starts and pushes: otherwise
+    their starts are not the same trials."""
     problems = []
     if a.task != b.task:
         problems.append(f"task {a.task!r} against {b.task!r}")
@@ -166,15 +252,36 @@ def pair_runs(a: EvalRun, b: EvalRun, mode: Mode = "open_loop") -> PairedSuccess
         problems.append(f"test file {a.test_path} against {b.test_path}")
     if a.push_seed != b.push_seed:
         problems.append(f"push seed {a.push_seed} against {b.push_seed}")
-    outcomes_a, outcomes_b = _outcomes(a, mode), _outcomes(b, mode)
-    if set(outcomes_a) != set(outcomes_b):
-        only = sorted(set(outcomes_a) ^ set(outcomes_b))
+    if starts_a != starts_b:
+        only = sorted(starts_a ^ starts_b)
         problems.append(
-            f"starts {len(outcomes_a)} against {len(outcomes_b)}, {len(only)} not in both "
+            f"starts {len(starts_a)} against {len(starts_b)}, {len(only)} not in both "
             f"(e.g. start {only[0]})"
         )
     if problems:
         raise HdrilError(f"{a.path} and {b.path} are not paired: " + "; ".join(problems))
+
+
+def pair_repeated(a: EvalRun, b: EvalRun, mode: Mode = "open_loop") -> PairedFractions | None:
+    """Two evaluations' repeated executions paired start by start; None unless both executed
+    every start several times, as many times each."""
+    outcomes_a, outcomes_b = _repeated_outcomes(a, mode), _repeated_outcomes(b, mode)
+    if outcomes_a is None or outcomes_b is None:
+        return None
+    if {len(o) for o in outcomes_a.values()} != {len(o) for o in outcomes_b.values()}:
+        return None
+    _check_paired(a, b, set(outcomes_a), set(outcomes_b))
+    starts = sorted(outcomes_a)
+    return paired_fractions([outcomes_a[i] for i in starts], [outcomes_b[i] for i in starts])
+
+
+def pair_runs(a: EvalRun, b: EvalRun, mode: Mode = "open_loop") -> PairedSuccess:
+    """Two evaluations' outcomes paired start by start. They must be of the same task, test
+    file, starts and pushes: otherwise their starts are not the same trials."""
+    if mode not in MODES:
+        raise HdrilError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    outcomes_a, outcomes_b = _outcomes(a, mode), _outcomes(b, mode)
+    _check_paired(a, b, set(outcomes_a), set(outcomes_b))
     starts = sorted(outcomes_a)
     return paired_success([outcomes_a[i] for i in starts], [outcomes_b[i] for i in starts])
 
@@ -188,7 +295,15 @@ def _mode_record(matched: Sequence[tuple[EvalRun, EvalRun]], mode: Mode) -> dict
     if not all(_has_mode(a, mode) and _has_mode(b, mode) for a, b in matched):
         return None
     pairs = [pair_runs(a, b, mode) for a, b in matched]
-    return {"pairs": [p.to_dict() for p in pairs], "pooled": pool(pairs).to_dict()}
+    record = {"pairs": [p.to_dict() for p in pairs], "pooled": pool(pairs).to_dict()}
+    repeated = [pair_repeated(a, b, mode) for a, b in matched]
+    if all(r is not None for r in repeated) and len({r.executions for r in repeated}) == 1:
+        fractions = [r for r in repeated if r is not None]
+        total = fractions[0]
+        for r in fractions[1:]:
+            total = total + r
+        record["repeated"] = {"pairs": [r.to_dict() for r in fractions], "pooled": total.to_dict()}
+    return record
 
 
 def paired_table(pairs: Sequence[tuple[str, PairedSuccess]]) -> str:
@@ -207,6 +322,20 @@ def paired_table(pairs: Sequence[tuple[str, PairedSuccess]]) -> str:
             f"| {name} | {p.starts} | {p.both} | {p.only_a} | {p.only_b} | {p.neither} | "
             f"{100 * p.difference:+.1f} | [{100 * low:+.1f}, {100 * high:+.1f}] | "
             f"{p.p_value:.3g} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def repeated_table(pairs: Sequence[tuple[str, dict[str, Any]]], pooled: dict[str, Any]) -> str:
+    """Markdown of :class:`PairedFractions` records: one line per pair and the pooled line."""
+    head = "| pair | starts | executions | A − B (points) | 95 % interval | p |"
+    lines = [head, "|" + "---|" * 6]
+    rows = [*pairs, ("pooled", pooled)] if len(pairs) > 1 else list(pairs)
+    for name, p in rows:
+        low, high = p["ci95"]
+        lines.append(
+            f"| {name} | {p['starts']} | {p['executions']} | {100 * p['difference']:+.1f} | "
+            f"[{100 * low:+.1f}, {100 * high:+.1f}] | {p['p_value']:.3g} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -258,13 +387,26 @@ def comparison_markdown(comparison: dict[str, Any]) -> str:
             for name, p in zip(names, comparison[mode]["pairs"])
         ]
         lines += [f"## {MODE_TITLES[mode]}", "", paired_table(pairs)]
+        repeated = comparison[mode].get("repeated")
+        if repeated:
+            lines += [
+                f"### {MODE_TITLES[mode]}, over repeated executions",
+                "",
+                repeated_table(list(zip(names, repeated["pairs"])), repeated["pooled"]),
+            ]
     if comparison["skipped"]:
         skipped = ", ".join(comparison["skipped"])
         lines.append(f"Not compared (not evaluated in every pair): {skipped}.\n")
-    lines.append(
+    note = (
         "Difference in points of success rate, Newcombe's paired 95 % interval, exact McNemar "
         "p; the pooled line counts every pair's starts as independent trials."
     )
+    if any("repeated" in comparison.get(mode, {}) for mode in MODES):
+        note += (
+            " Over repeated executions: the mean over starts of A's success fraction minus "
+            "B's, ± 1.96 standard errors over starts, the normal p of a paired test."
+        )
+    lines.append(note)
     return "\n".join(lines) + "\n"
 
 

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from hdril.errors import HdrilError
-from hdril.eval.stats import Rate, wilson_interval
+from hdril.eval.stats import Rate, RepeatedRate, wilson_interval
 from hdril.jsonsafe import number_or_nan, write_json
 from hdril.models.catalog import is_reference
 from hdril.run_dirs import Curves, has_curves, load_curves, seed_name, train_seed
@@ -87,6 +87,9 @@ class Rollout:
     reason: str
     replanned_success: bool | None
     gif: Path | None
+    # every execution's outcome (``--executions``), the first being ``success``; None: one
+    executions: tuple[bool, ...] | None = None
+    replanned_executions: tuple[bool, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -170,6 +173,9 @@ class EvalRun:
     # the error of one gripper's position relative to the other's (``hdril.eval.hands``);
     # None in records written before it was measured, or for a state without two grippers
     hand_errors: ErrorTable | None = None
+    # each start's success fraction over jittered executions (``--executions``); None: one each
+    repeated_open_loop: RepeatedRate | None = None
+    repeated_replanned: RepeatedRate | None = None
     projections: Projections | None = None
     curves: Curves | None = None
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
@@ -284,9 +290,45 @@ def _rollouts(value: Any, base: Path, where: str) -> list[Rollout]:
                 reason=str(item.get("reason") or ""),
                 replanned_success=None if replanned is None else bool(replanned),
                 gif=_resolve(base, item.get("gif"), ctx, "gif"),
+                executions=_outcomes(item.get("executions"), ctx, "executions"),
+                replanned_executions=_outcomes(
+                    item.get("replanned_executions"), ctx, "replanned_executions"
+                ),
             )
         )
     return out
+
+
+def _outcomes(value: Any, where: str, key: str) -> tuple[bool, ...] | None:
+    if value is None:
+        return None
+    if not isinstance(value, list) or not value or not all(isinstance(v, bool) for v in value):
+        raise HdrilError(f"{where}: {key!r} must be a non-empty list of true/false outcomes")
+    return tuple(value)
+
+
+def _repeated(value: Any, where: str, key: str) -> RepeatedRate | None:
+    """One mode's ``repeated`` entry, checked; the interval is recomputed, not trusted."""
+    if value is None:
+        return None
+    ctx = f"{where}: repeated.{key}"
+    if not isinstance(value, Mapping):
+        raise HdrilError(f"{ctx}: must be an object or null")
+    counts = {
+        name: int(_number(_need(value, name, ctx), ctx, name) or 0)
+        for name in ("executions", "starts", "successes", "unsettled")
+    }
+    jitter = float(_number(_need(value, "jitter_m", ctx), ctx, "jitter_m") or 0.0)
+    if counts["executions"] < 1 or counts["starts"] < 0:
+        raise HdrilError(f"{ctx}: {counts['executions']} executions of {counts['starts']} starts")
+    if not 0 <= counts["successes"] <= counts["executions"] * counts["starts"]:
+        raise HdrilError(
+            f"{ctx}: {counts['successes']} successes of {counts['executions']} executions of "
+            f"{counts['starts']} starts is impossible"
+        )
+    if not 0 <= counts["unsettled"] <= counts["starts"]:
+        raise HdrilError(f"{ctx}: {counts['unsettled']} unsettled of {counts['starts']} starts")
+    return RepeatedRate(jitter_m=jitter, **counts)
 
 
 def _confusion(value: Any, where: str) -> Confusion | None:
@@ -397,6 +439,9 @@ def parse_run(data: Any, path: Path, study: str | None = None, where: str | None
     success = data.get("success") or {}
     if not isinstance(success, Mapping):
         raise HdrilError(f"{where}: 'success' must be an object")
+    repeated = data.get("repeated") or {}
+    if not isinstance(repeated, Mapping):
+        raise HdrilError(f"{where}: 'repeated' must be an object or null")
     accuracy = _number(data.get("planner_accuracy"), where, "planner_accuracy", allow_none=True)
     train_run = _resolve(path, data.get("train_run"), where, "train_run")
     return EvalRun(
@@ -429,6 +474,8 @@ def parse_run(data: Any, path: Path, study: str | None = None, where: str | None
         train_seed=train_seed(train_run),
         push_seed=_push_seed(data.get("pushes"), where),
         hand_errors=_errors(data.get("errors_between_hands"), where, "errors_between_hands"),
+        repeated_open_loop=_repeated(repeated.get("open_loop"), where, "open_loop"),
+        repeated_replanned=_repeated(repeated.get("replanned"), where, "replanned"),
         raw=data,
     )
 
@@ -596,6 +643,48 @@ def hand_error_markdown(runs: Sequence[EvalRun]) -> str:
     return markdown_table(["model", *names, "all"], rows) + "\n"
 
 
+def repeated_cell(rate: RepeatedRate | None) -> str:
+    """``62 % [56, 68], 31 unsettled``: the mean success fraction, its interval and the starts
+    whose jittered executions disagree; an em dash where not measured."""
+    if rate is None:
+        return "—"
+    low, high = rate.ci95
+    return (
+        f"{100 * rate.rate:.0f} % [{100 * low:.0f}, {100 * high:.0f}], {rate.unsettled} unsettled"
+    )
+
+
+def repeated_markdown(runs: Sequence[EvalRun]) -> str:
+    """The success over repeated, jittered executions (``--executions``) of the runs that
+    measured it, as Markdown; empty when none did."""
+    measured = [r for r in runs if r.repeated_open_loop is not None]
+    if not measured:
+        return ""
+    rows = []
+    for r in measured:
+        rate = r.repeated_open_loop
+        assert rate is not None
+        rows.append(
+            [
+                r.label,
+                f"{rate.executions} × {rate.starts}",
+                f"{rate.jitter_m:g}",
+                repeated_cell(rate),
+                repeated_cell(r.repeated_replanned),
+            ]
+        )
+    head = ["model", "executions × starts", "jitter (m)", "open loop", "re-planned"]
+    return markdown_table(head, rows) + "\n"
+
+
+REPEATED_MEANING = (
+    "each start executed several times, the first as predicted and each other with every "
+    "commanded gripper position moved by a seeded normal draw of the jitter; the mean over "
+    "starts of each start's success fraction with a 95 % interval (Wilson's at the number of "
+    "starts, conservative), and how many starts' executions disagree (unsettled)"
+)
+
+
 def markdown_report(runs: Sequence[EvalRun]) -> str:
     """``evaluation.md``: the table of ``runs`` on one test file with what it measures."""
     first = runs[0]
@@ -603,6 +692,9 @@ def markdown_report(runs: Sequence[EvalRun]) -> str:
     hands = hand_error_markdown(runs)
     if hands:
         hands = f"\nError between the hands per {unit}: {HAND_ERROR_MEANING}.\n\n" + hands
+    repeated = repeated_markdown(runs)
+    if repeated:
+        repeated = f"\nSuccess over repeated executions: {REPEATED_MEANING}.\n\n" + repeated
     return (
         f"# Evaluation: {first.task}, {first.num_starts} held-out starts\n\n"
         f"Trajectory error per {unit}: Euclidean distance of both grippers' positions, mean ± one "
@@ -610,6 +702,7 @@ def markdown_report(runs: Sequence[EvalRun]) -> str:
         "projection with IK, with a 95 % Wilson interval.\n\n"
         + comparison_table(runs)
         + hands
+        + repeated
         + "\n"
         + "\n".join(f"- {r.label}: `{r.command}`" for r in runs)
         + "\n"

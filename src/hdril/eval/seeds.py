@@ -59,6 +59,20 @@ def _rate(results: Sequence[dict[str, Any]], mode: str) -> dict[str, Any] | None
     return stat
 
 
+def _repeated(results: Sequence[dict[str, Any]], mode: str) -> dict[str, Any] | None:
+    """The mean success fraction over repeated executions (``--executions``), over seeds; only
+    when every seed measured it with the same number of executions."""
+    rates = [((r.get("repeated") or {}).get(mode)) for r in results]
+    if any(rate is None for rate in rates) or len({rate["executions"] for rate in rates}) > 1:
+        return None
+    stat = _stat([rate["rate"] for rate in rates])
+    if stat is None:
+        return None
+    stat["executions"] = rates[0]["executions"]
+    stat["unsettled"] = [int(rate["unsettled"]) for rate in rates]
+    return stat
+
+
 def _check_alike(row: str, members: Sequence[SeedResult]) -> None:
     first = members[0].result
     for member in members[1:]:
@@ -80,7 +94,9 @@ def aggregate(results: Sequence[SeedResult]) -> list[dict[str, Any]]:
     """One entry per row (in first-seen order): errors, success and planner accuracy over seeds.
 
     Each figure is ``{"mean", "sd", "per_seed"}`` with ``per_seed`` in the order of ``seeds``;
-    success rates also carry the per-seed ``successes`` and ``trials``.
+    success rates also carry the per-seed ``successes`` and ``trials``; the success over
+    repeated executions (``repeated``, where every seed has it) its executions and unsettled
+    starts per seed.
     """
     rows: dict[str, list[SeedResult]] = {}
     for item in results:
@@ -111,6 +127,9 @@ def aggregate(results: Sequence[SeedResult]) -> list[dict[str, Any]]:
                 # only when every seed measured it: a mean over some seeds would pass for all
                 "between_hands_cm": None if None in hands else _stat(hands),
                 "success": {mode: _rate(evaluated, mode) for mode in ("open_loop", "replanned")},
+                "repeated": {
+                    mode: _repeated(evaluated, mode) for mode in ("open_loop", "replanned")
+                },
                 "planner_accuracy": accuracy,
                 "evaluations": [m.path for m in members],
             }
@@ -132,8 +151,10 @@ def seed_table(rows: Sequence[dict[str, Any]]) -> str:
         return ""
     names = rows[0]["names"]
     hands = any(row.get("between_hands_cm") is not None for row in rows)
+    repeated = any((row.get("repeated") or {}).get("open_loop") for row in rows)
+    repeated_head = ["open loop, repeated %", "re-planned, repeated %"] if repeated else []
     head = ["model", "seeds", *names, "all", *(["between hands (all)"] if hands else []),
-            "success open loop %", "re-planned %", "planner %"]  # fmt: skip
+            "success open loop %", "re-planned %", *repeated_head, "planner %"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in rows:
         if row["names"] != names:
@@ -146,8 +167,11 @@ def seed_table(rows: Sequence[dict[str, Any]]) -> str:
         cells += [
             format_stat(row["success"]["open_loop"], 100.0, 1),
             format_stat(row["success"]["replanned"], 100.0, 1),
-            format_stat(row["planner_accuracy"], 100.0, 1),
         ]
+        if repeated:
+            again = row.get("repeated") or {}
+            cells += [format_stat(again.get(m), 100.0, 1) for m in ("open_loop", "replanned")]
+        cells.append(format_stat(row["planner_accuracy"], 100.0, 1))
         lines.append("| " + " | ".join([row["label"], seeds, *cells]) + " |")
     return "\n".join(lines) + "\n"
 

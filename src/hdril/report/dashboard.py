@@ -19,7 +19,13 @@ from typing import Any
 
 from hdril.errors import HdrilError
 from hdril.eval.paired import MODE_TITLES, MODES, pooled_cells, runs_against_reference
-from hdril.eval.results import EvalRun, display_names, group_by_task
+from hdril.eval.results import (
+    REPEATED_MEANING,
+    EvalRun,
+    display_names,
+    group_by_task,
+    repeated_cell,
+)
 from hdril.eval.seeds import aggregate_runs, format_stat
 from hdril.jsonsafe import write_json
 from hdril.report import figures as F
@@ -269,6 +275,28 @@ def _paired_html(paired: Sequence[tuple[str, str, list[dict[str, Any]]]]) -> str
     return "".join(tables)
 
 
+def _repeated_html(runs: Sequence[EvalRun]) -> str:
+    """Success over repeated, jittered executions, for the runs that measured it; empty if none."""
+    measured = [(n, r) for n, r in zip(display_names(runs), runs) if r.repeated_open_loop]
+    if not measured:
+        return ""
+    body = []
+    for name, run in measured:
+        rate = run.repeated_open_loop
+        assert rate is not None
+        body.append(
+            f"<tr><th>{_e(name)}</th><td>{rate.executions} × {rate.starts}</td>"
+            f"<td>{_e(repeated_cell(rate))}</td>"
+            f"<td>{_e(repeated_cell(run.repeated_replanned))}</td></tr>"
+        )
+    return (
+        '<table class="success" id="repeated-table"><caption>Success over repeated executions: '
+        f"{_e(REPEATED_MEANING)}</caption><thead><tr><th>run</th><th>executions × starts</th>"
+        f"<th>open loop</th><th>with replanning</th></tr></thead><tbody>{''.join(body)}"
+        "</tbody></table>"
+    )
+
+
 def _success_html(runs: Sequence[EvalRun]) -> str:
     rows = success_rows(runs)
     if not any(r.open_loop or r.replanned or r.planner_accuracy is not None for r in rows):
@@ -419,6 +447,7 @@ def render_html(
 
     parts.append('<h2 id="success">Task success</h2>')
     parts.append(_success_html(runs))
+    parts.append(_repeated_html(runs))
     data = figs.add("success", F.success_figure(success_rows(runs)))
     parts.append(_img(data, "success rates with 95 % intervals"))
     for name, run in zip(names, runs):
