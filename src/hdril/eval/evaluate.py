@@ -62,7 +62,8 @@ class EvaluationRequest:
     test demos (quick runs). Seeds: start ``i`` draws its latent samples from ``seed + index``.
     ``executions`` > 1 executes every start that many times, open loop and re-planned, the first
     as predicted and each other with its targets jittered by ``jitter_m`` (a seeded normal draw
-    per position coordinate, ``hdril.control.jitter``): each start's success fraction.
+    per position coordinate, ``hdril.control.jitter``; the same prediction and latent samples):
+    each start's success fraction.
     """
 
     test_path: Path
@@ -346,7 +347,8 @@ def execute(
         )
     )
     replans = request.replan and p.model is not None and p.model.per_primitive
-    replanned = _replan(request, p, pushes, 0, _stage(progress, "re-planned")) if replans else None
+    stage = _stage(progress, "re-planned")
+    replanned = _replan(request, p, pushes, range(1), stage) if replans else None
     repeated_open_loop = repeated_replanned = None
     if request.executions > 1:
         repeated_open_loop = [[bool(r.success)] for r in open_loop]
@@ -391,13 +393,13 @@ def _replan(
     request: EvaluationRequest,
     p: Projected,
     pushes: list[Push] | None,
-    executions: int | range,
+    executions: range,
     progress: Callable[[int, int], None] | None,
 ) -> list[ReplanResult]:
     """Re-planned rollouts of every start, once per execution number in ``executions`` (0: as
-    predicted; others jittered), in execution-major order."""
+    predicted; others jittered), in execution-major order. Every execution of a start draws the
+    same latent samples: only the jitter tells them apart."""
     assert request.checkpoint is not None
-    numbers = range(executions, executions + 1) if isinstance(executions, int) else executions
     replan_jobs = [
         ReplanJob(
             int(p.index[i]),
@@ -408,7 +410,7 @@ def _replan(
             int(p.sequence[i]),
             execution_jitter(request.seed, int(p.index[i]), e, request.jitter_m),
         )
-        for e in numbers
+        for e in executions
         for i in range(p.num_starts)
     ]
     out: list[ReplanResult] = []
