@@ -1,0 +1,16 @@
+# Reused by --recipes from docs/results/runs/peg_in_hole_wide-fair-2026-12-17/tuned/planner.yaml
+# Best trial of study peg_in_hole_wide-recipe-planner-paper-data0 (minimize val/loss):
+# trial 5, val/loss = 0.0223204.
+# Only the searched values (an overlay: hdril fit -c MODEL.yaml -c THIS):
+#   model.init_args.encoder_lr: 0.00042667547655518166
+#   model.init_args.decoder_lr: 0.00037613374204759385
+#   data.batch_size: 16
+# Search-only settings (trial_configs, trial_args, --set) are not included.
+# Trial run: runs/reproduce/peg_in_hole_wide-paper-fair/tuning/sweeps/peg_in_hole_wide-recipe-planner-paper-data0/peg_in_hole_wide/planner/trial-0005
+# Train: hdril fit -c conf/peg_in_hole/planner.yaml -c runs/reproduce/peg_in_hole_wide-paper-fair/tuned/planner.yaml
+model:
+  init_args:
+    encoder_lr: 0.00042667547655518166
+    decoder_lr: 0.00037613374204759385
+data:
+  batch_size: 16
