@@ -1,8 +1,10 @@
 """Target jitter: every commanded gripper position moved by a seeded draw far below any error.
 
 The tasks' contacts are chaotic: moving every target of a projection by a micrometre (a normal
-draw of 1e-6 m) turns the outcome of about one start in eight on the wide peg-in-hole, for the
-expert's trajectories as for a model's (``docs/results/peg_in_hole_wide.md``). One execution per
+draw of 1e-6 m) turned 12-16 % of the wide peg-in-hole's open-loop outcomes, for the replayed
+demonstrations as for a model's (``docs/results/peg_in_hole_wide.md``), and left one start in
+five of the faithful task's replayed demonstrations unsettled over five executions
+(``docs/results/peg_in_hole.md``). One execution per
 start is then one draw of a coin whose bias is what a comparison wants. Executing each start
 several times, each time jittered by its own seeded draw, estimates that bias; the jitter is
 small enough that no model could be told apart by it.

@@ -40,9 +40,8 @@ class RepeatedRate:
     starts of each start's success fraction, with a 95 % interval.
 
     The interval is Wilson's at the number of starts, applied to that mean. A start's fraction
-    lies in [0, 1], so its variance over starts is at most p(1 - p), a single outcome's: the
-    interval is never narrower than the data warrant, and narrower than one execution's only
-    through the better estimate of p. ``unsettled`` counts the starts whose executions disagree.
+    lies in [0, 1], so its variance over starts is at most p(1 - p), that of a single outcome:
+    the interval is conservative. ``unsettled`` counts the starts whose executions disagree.
     """
 
     executions: int
