@@ -209,7 +209,7 @@ class FixedPreferencePlanner(Planner):
 class EchoExecutor:
     """A stand-in for the simulator that reaches every state it is sent to."""
 
-    def reset(self, parameters: np.ndarray, push: object) -> None:
+    def reset(self, parameters: np.ndarray, push: object, jitter: object = None) -> None:
         pass
 
     def run(self, states: np.ndarray, primitives: np.ndarray) -> np.ndarray:
