@@ -484,14 +484,20 @@ def record(
         if replanned is None
         else Rate(sum(r.success for r in replanned), n).to_dict(),
     }
+
+    def repeated_rate(outcomes: list[list[bool]] | None) -> dict[str, object] | None:
+        return (
+            None
+            if outcomes is None
+            else RepeatedRate.from_outcomes(outcomes, request.jitter_m).to_dict()
+        )
+
     repeated = None
     if executed.repeated_open_loop is not None:
-        both = (executed.repeated_open_loop, executed.repeated_replanned)
-        open_rate, replanned_rate = (
-            None if o is None else RepeatedRate.from_outcomes(o, request.jitter_m).to_dict()
-            for o in both
-        )
-        repeated = {"open_loop": open_rate, "replanned": replanned_rate}
+        repeated = {
+            "open_loop": repeated_rate(executed.repeated_open_loop),
+            "replanned": repeated_rate(executed.repeated_replanned),
+        }
     pushes = None
     notes = [] if request.planner_orders == "free" else [f"{request.planner_orders} orders"]
     if getattr(planner, "reads_progress", False):

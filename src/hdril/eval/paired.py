@@ -14,12 +14,14 @@ on paired data", Statistics in Medicine 17 (1998).
 
 from __future__ import annotations
 
+import functools
 import math
+import operator
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from hdril.errors import HdrilError
 from hdril.eval.results import EvalRun
@@ -199,14 +201,14 @@ def paired_fractions(a: Sequence[Sequence[bool]], b: Sequence[Sequence[bool]]) -
     )
 
 
-def pool(pairs: Sequence[PairedSuccess]) -> PairedSuccess:
-    """The tallies of several pairs (e.g. training seeds) added up."""
+Pooled = TypeVar("Pooled", PairedSuccess, PairedFractions)
+
+
+def pool(pairs: Sequence[Pooled]) -> Pooled:
+    """Several pairs (e.g. training seeds) added up: tallies, or sums of per-start differences."""
     if not pairs:
         raise ValueError("nothing to pool")
-    total = pairs[0]
-    for p in pairs[1:]:
-        total = total + p
-    return total
+    return functools.reduce(operator.add, pairs)
 
 
 def paired_success(a: Sequence[bool], b: Sequence[bool]) -> PairedSuccess:
@@ -296,13 +298,13 @@ def _mode_record(matched: Sequence[tuple[EvalRun, EvalRun]], mode: Mode) -> dict
         return None
     pairs = [pair_runs(a, b, mode) for a, b in matched]
     record = {"pairs": [p.to_dict() for p in pairs], "pooled": pool(pairs).to_dict()}
-    repeated = [pair_repeated(a, b, mode) for a, b in matched]
-    if all(r is not None for r in repeated) and len({r.executions for r in repeated}) == 1:
-        fractions = [r for r in repeated if r is not None]
-        total = fractions[0]
-        for r in fractions[1:]:
-            total = total + r
-        record["repeated"] = {"pairs": [r.to_dict() for r in fractions], "pooled": total.to_dict()}
+    fractions = [pair_repeated(a, b, mode) for a, b in matched]
+    measured = [f for f in fractions if f is not None]
+    if len(measured) == len(fractions) and len({f.executions for f in measured}) == 1:
+        record["repeated"] = {
+            "pairs": [f.to_dict() for f in measured],
+            "pooled": pool(measured).to_dict(),
+        }
     return record
 
 

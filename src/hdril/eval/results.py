@@ -654,27 +654,29 @@ def repeated_cell(rate: RepeatedRate | None) -> str:
     )
 
 
+REPEATED_HEAD = ("executions × starts", "open loop", "re-planned", "jitter (m)")
+
+
+def repeated_cells(run: EvalRun) -> list[str] | None:
+    """One run's cells under :data:`REPEATED_HEAD`; None where it executed each start once."""
+    rate = run.repeated_open_loop
+    if rate is None:
+        return None
+    return [
+        f"{rate.executions} × {rate.starts}",
+        repeated_cell(rate),
+        repeated_cell(run.repeated_replanned),
+        f"{rate.jitter_m:g}",
+    ]
+
+
 def repeated_markdown(runs: Sequence[EvalRun]) -> str:
     """The success over repeated, jittered executions (``--executions``) of the runs that
     measured it, as Markdown; empty when none did."""
-    measured = [r for r in runs if r.repeated_open_loop is not None]
-    if not measured:
+    rows = [[r.label, *cells] for r in runs if (cells := repeated_cells(r)) is not None]
+    if not rows:
         return ""
-    rows = []
-    for r in measured:
-        rate = r.repeated_open_loop
-        assert rate is not None
-        rows.append(
-            [
-                r.label,
-                f"{rate.executions} × {rate.starts}",
-                f"{rate.jitter_m:g}",
-                repeated_cell(rate),
-                repeated_cell(r.repeated_replanned),
-            ]
-        )
-    head = ["model", "executions × starts", "jitter (m)", "open loop", "re-planned"]
-    return markdown_table(head, rows) + "\n"
+    return markdown_table(["model", *REPEATED_HEAD], rows) + "\n"
 
 
 REPEATED_MEANING = (

@@ -20,11 +20,12 @@ from typing import Any
 from hdril.errors import HdrilError
 from hdril.eval.paired import MODE_TITLES, MODES, pooled_cells, runs_against_reference
 from hdril.eval.results import (
+    REPEATED_HEAD,
     REPEATED_MEANING,
     EvalRun,
     display_names,
     group_by_task,
-    repeated_cell,
+    repeated_cells,
 )
 from hdril.eval.seeds import aggregate_runs, format_stat
 from hdril.jsonsafe import write_json
@@ -277,23 +278,18 @@ def _paired_html(paired: Sequence[tuple[str, str, list[dict[str, Any]]]]) -> str
 
 def _repeated_html(runs: Sequence[EvalRun]) -> str:
     """Success over repeated, jittered executions, for the runs that measured it; empty if none."""
-    measured = [(n, r) for n, r in zip(display_names(runs), runs) if r.repeated_open_loop]
-    if not measured:
+    body = [
+        f"<tr><th>{_e(name)}</th>" + "".join(f"<td>{_e(c)}</td>" for c in cells) + "</tr>"
+        for name, run in zip(display_names(runs), runs)
+        if (cells := repeated_cells(run)) is not None
+    ]
+    if not body:
         return ""
-    body = []
-    for name, run in measured:
-        rate = run.repeated_open_loop
-        assert rate is not None
-        body.append(
-            f"<tr><th>{_e(name)}</th><td>{rate.executions} × {rate.starts}</td>"
-            f"<td>{_e(repeated_cell(rate))}</td>"
-            f"<td>{_e(repeated_cell(run.repeated_replanned))}</td></tr>"
-        )
+    head = "".join(f"<th>{_e(h)}</th>" for h in ("run", *REPEATED_HEAD))
     return (
         '<table class="success" id="repeated-table"><caption>Success over repeated executions: '
-        f"{_e(REPEATED_MEANING)}</caption><thead><tr><th>run</th><th>executions × starts</th>"
-        f"<th>open loop</th><th>with replanning</th></tr></thead><tbody>{''.join(body)}"
-        "</tbody></table>"
+        f"{_e(REPEATED_MEANING)}</caption><thead><tr>{head}</tr></thead>"
+        f"<tbody>{''.join(body)}</tbody></table>"
     )
 
 
