@@ -926,6 +926,15 @@ class Reproduction:
                 "",
                 repeated,
             ]
+        orders = results.order_markdown(runs)
+        if orders:
+            lines += [
+                "## Primitive orders run",
+                "",
+                f"Per row: {results.ORDER_MEANING}.",
+                "",
+                orders,
+            ]
         lines += self.paired_section(units, paired)
         lines += [
             "## Commands",

@@ -20,6 +20,9 @@ from hdril.eval.results import (
     load_run,
     load_runs,
     markdown_report,
+    order_agreement,
+    order_cells,
+    order_markdown,
     parse_run,
     wilson_interval,
     write_evaluation,
@@ -293,3 +296,47 @@ def test_writer_and_reader_round_trip(tmp_path: Path) -> None:
     with pytest.raises(HdrilError, match="schema 1"):
         write_evaluation(tmp_path / "bad", record | {"schema": 2}, projections)
     assert not (tmp_path / "bad").exists()  # nothing written for a bad record
+
+
+def _with_orders(d: Path, orders: list[tuple[list[str], list[str] | None]]) -> None:
+    """Give the fabricated rollouts a true order and the orders run (re-planned: the second)."""
+    data = json.loads((d / "evaluation.json").read_text())
+    for rollout, (true, replanned) in zip(data["rollouts"], orders, strict=True):
+        rollout["true_sequence"] = true
+        rollout["sequence"] = true
+        if replanned is not None:
+            rollout["replanned_sequence"] = replanned
+    (d / "evaluation.json").write_text(json.dumps(data))
+
+
+def test_orders_run_are_read_and_summarised_for_rows_that_choose_them(tmp_path: Path) -> None:
+    true = ["grasp", "move", "lift"]
+    looped = ["grasp", "lift", "move", "lift"]
+    planned = fabricate_eval_dir(tmp_path, "p", label="HDR-IL", variant="hdr_il", uses_planner=True)
+    _with_orders(planned, [(true, true), (true, looped), (true, looped)])
+    given = fabricate_eval_dir(tmp_path, "g", label="ResInt Multi", variant="resint_multi")
+    _with_orders(given, [(true, true)] * 3)
+    hdr_il, multi = load_run(planned), load_run(given)
+    assert hdr_il.rollouts[1].replanned_sequence == tuple(looped)
+    assert hdr_il.rollouts[1].true_sequence == tuple(true)
+    closed = order_agreement(hdr_il, replanned=True)
+    assert closed is not None and (closed.kept, closed.starts) == (1, 3)
+    assert order_cells(hdr_il) == ["3 of 3", "1 of 3", "3.7 (3.0)", "move → lift at 2 (2 starts)"]
+    assert order_cells(multi) is None  # the order was given: nothing chose it
+    table = order_markdown([hdr_il, multi])
+    assert "| HDR-IL | 3 of 3 | 1 of 3 |" in table and "ResInt Multi" not in table
+    assert "Primitive orders run" in markdown_report([hdr_il, multi])
+
+
+def test_older_records_without_orders_show_none(tmp_path: Path) -> None:
+    d = fabricate_eval_dir(tmp_path, "p", label="HDR-IL", variant="hdr_il", uses_planner=True)
+    run = load_run(d)
+    assert run.rollouts[0].sequence is None and order_agreement(run, replanned=False) is None
+    assert order_cells(run) is None and order_markdown([run]) == ""
+
+
+def test_a_malformed_order_is_named(tmp_path: Path) -> None:
+    d = fabricate_eval_dir(tmp_path, "x", label="X", variant="gru_gru", projections=False)
+    _edit(d, rollouts=[{"index": 0, "success": True, "replanned_sequence": ["grasp", 3]}])
+    with pytest.raises(HdrilError, match=r"'replanned_sequence' must be a list of primitive"):
+        load_run(d)

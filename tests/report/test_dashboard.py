@@ -248,3 +248,28 @@ def test_repeated_executions_get_their_own_table_where_measured(tmp_path: Path) 
     assert "<th>B</th><td>" not in page.split('id="repeated-table"')[1].split("</table>")[0]
     page = write_report(runs[1:], tmp_path / "none", ReportOptions(attention=False))
     assert 'id="repeated-table"' not in page.path.read_text()
+
+
+def test_orders_run_get_a_table_for_the_rows_that_choose_them(tmp_path: Path) -> None:
+    study = tmp_path / "study"
+    true, looped = ["grasp", "move"], ["grasp", "grasp", "move"]
+    rollouts = [
+        {"index": k, "success": False, "true_sequence": true, "sequence": true,
+         "replanned_sequence": looped if k else true}
+        for k in range(3)
+    ]  # fmt: skip
+    fabricate_eval_dir(
+        study, "a", label="A", variant="hdr_il", uses_planner=True, gifs=0,
+        overrides={"rollouts": rollouts},
+    )  # fmt: skip
+    fabricate_eval_dir(
+        study, "b", label="B", variant="res", gifs=0, overrides={"rollouts": rollouts}
+    )
+    runs = load_runs([study])
+    page = write_report(runs, tmp_path / "out", ReportOptions(attention=False)).path.read_text()
+    table = page.split('id="orders-table"')[1].split("</table>")[0]
+    assert "<th>A</th><td>3 of 3</td><td>1 of 3</td><td>2.7 (2.0)</td>" in table
+    assert "move → grasp at 2 (2 starts)" in table
+    assert "<th>B</th>" not in table  # its order was given, not chosen
+    page = write_report(runs[1:], tmp_path / "none", ReportOptions(attention=False))
+    assert 'id="orders-table"' not in page.path.read_text()

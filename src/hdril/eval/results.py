@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from hdril.errors import HdrilError
+from hdril.eval.order_agreement import OrderAgreement
 from hdril.eval.stats import Rate, RepeatedRate, wilson_interval
 from hdril.jsonsafe import number_or_nan, write_json
 from hdril.models.catalog import is_reference
@@ -90,6 +91,11 @@ class Rollout:
     # every execution's outcome (``--executions``), the first being ``success``; None: one
     executions: tuple[bool, ...] | None = None
     replanned_executions: tuple[bool, ...] | None = None
+    # primitive orders by name: the start's own, the one run open loop, the one run re-planned
+    # (None where not recorded, e.g. no re-planned execution)
+    true_sequence: tuple[str, ...] | None = None
+    sequence: tuple[str, ...] | None = None
+    replanned_sequence: tuple[str, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -294,9 +300,21 @@ def _rollouts(value: Any, base: Path, where: str) -> list[Rollout]:
                 replanned_executions=_outcomes(
                     item.get("replanned_executions"), ctx, "replanned_executions"
                 ),
+                **{key: _names(item.get(key), ctx, key) for key in _ORDER_KEYS},
             )
         )
     return out
+
+
+_ORDER_KEYS = ("true_sequence", "sequence", "replanned_sequence")
+
+
+def _names(value: Any, where: str, key: str) -> tuple[str, ...] | None:
+    if value is None:
+        return None
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise HdrilError(f"{where}: {key!r} must be a list of primitive names")
+    return tuple(value)
 
 
 def _outcomes(value: Any, where: str, key: str) -> tuple[bool, ...] | None:
@@ -687,6 +705,64 @@ REPEATED_MEANING = (
 )
 
 
+def order_agreement(run: EvalRun, replanned: bool) -> OrderAgreement | None:
+    """How often ``run`` executed its starts' true primitive orders, open loop or re-planned;
+    None where the mode recorded no order."""
+    pairs = [
+        (r.true_sequence, ran)
+        for r in run.rollouts
+        if r.true_sequence is not None
+        and (ran := r.replanned_sequence if replanned else r.sequence) is not None
+    ]
+    return OrderAgreement.of(pairs)
+
+
+def order_cell(agreement: OrderAgreement | None) -> str:
+    """``7 of 281``: the starts that ran their true order; an em dash where not recorded."""
+    return "—" if agreement is None else f"{agreement.kept} of {agreement.starts}"
+
+
+ORDER_HEAD = (
+    "true order, open loop",
+    "true order, re-planned",
+    "primitives run re-planned (true order's)",
+    "most common first departure, re-planned",
+)
+
+
+def order_cells(run: EvalRun) -> list[str] | None:
+    """One run's cells under :data:`ORDER_HEAD`; None where the order was given, not chosen."""
+    if not run.uses_planner:
+        return None
+    open_loop, replanned = order_agreement(run, False), order_agreement(run, True)
+    if open_loop is None and replanned is None:
+        return None
+    length = departure = "—"
+    if replanned is not None:
+        length = f"{replanned.mean_length:.1f} ({replanned.mean_true_length:.1f})"
+        common = replanned.most_common(1)
+        departure = f"{common[0][0]} ({common[0][1]} starts)" if common else "none"
+    return [order_cell(open_loop), order_cell(replanned), length, departure]
+
+
+def order_markdown(runs: Sequence[EvalRun]) -> str:
+    """The primitive orders that the runs choosing theirs executed, as Markdown; empty when
+    none chose one."""
+    rows = [[r.label, *cells] for r in runs if (cells := order_cells(r)) is not None]
+    if not rows:
+        return ""
+    return markdown_table(["model", *ORDER_HEAD], rows) + "\n"
+
+
+ORDER_MEANING = (
+    "the starts whose executed primitive order was their own demonstration's, open loop (the "
+    "planner reading its own predicted states) and re-planned (reading the states the tracking "
+    "controller reached); the mean number of primitives run re-planned beside the true orders' "
+    "mean, and the commonest place where a re-planned order first left the true one (the "
+    "primitive expected → the one run, at its 1-based position)"
+)
+
+
 def markdown_report(runs: Sequence[EvalRun]) -> str:
     """``evaluation.md``: the table of ``runs`` on one test file with what it measures."""
     first = runs[0]
@@ -697,6 +773,9 @@ def markdown_report(runs: Sequence[EvalRun]) -> str:
     repeated = repeated_markdown(runs)
     if repeated:
         repeated = f"\nSuccess over repeated executions: {REPEATED_MEANING}.\n\n" + repeated
+    orders = order_markdown(runs)
+    if orders:
+        orders = f"\nPrimitive orders run: {ORDER_MEANING}.\n\n" + orders
     return (
         f"# Evaluation: {first.task}, {first.num_starts} held-out starts\n\n"
         f"Trajectory error per {unit}: Euclidean distance of both grippers' positions, mean ± one "
@@ -705,6 +784,7 @@ def markdown_report(runs: Sequence[EvalRun]) -> str:
         + comparison_table(runs)
         + hands
         + repeated
+        + orders
         + "\n"
         + "\n".join(f"- {r.label}: `{r.command}`" for r in runs)
         + "\n"

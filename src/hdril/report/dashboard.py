@@ -11,7 +11,7 @@ from __future__ import annotations
 import base64
 import html
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -20,11 +20,14 @@ from typing import Any
 from hdril.errors import HdrilError
 from hdril.eval.paired import MODE_TITLES, MODES, pooled_cells, runs_against_reference
 from hdril.eval.results import (
+    ORDER_HEAD,
+    ORDER_MEANING,
     REPEATED_HEAD,
     REPEATED_MEANING,
     EvalRun,
     display_names,
     group_by_task,
+    order_cells,
     repeated_cells,
 )
 from hdril.eval.seeds import aggregate_runs, format_stat
@@ -276,21 +279,38 @@ def _paired_html(paired: Sequence[tuple[str, str, list[dict[str, Any]]]]) -> str
     return "".join(tables)
 
 
-def _repeated_html(runs: Sequence[EvalRun]) -> str:
-    """Success over repeated, jittered executions, for the runs that measured it; empty if none."""
+def _rows_html(
+    runs: Sequence[EvalRun],
+    head: Sequence[str],
+    cells_of: Callable[[EvalRun], list[str] | None],
+    table_id: str,
+    caption: str,
+) -> str:
+    """A table of the runs ``cells_of`` has cells for (under ``head``); empty if none."""
     body = [
         f"<tr><th>{_e(name)}</th>" + "".join(f"<td>{_e(c)}</td>" for c in cells) + "</tr>"
         for name, run in zip(display_names(runs), runs)
-        if (cells := repeated_cells(run)) is not None
+        if (cells := cells_of(run)) is not None
     ]
     if not body:
         return ""
-    head = "".join(f"<th>{_e(h)}</th>" for h in ("run", *REPEATED_HEAD))
+    heads = "".join(f"<th>{_e(h)}</th>" for h in ("run", *head))
     return (
-        '<table class="success" id="repeated-table"><caption>Success over repeated executions: '
-        f"{_e(REPEATED_MEANING)}</caption><thead><tr>{head}</tr></thead>"
-        f"<tbody>{''.join(body)}</tbody></table>"
+        f'<table class="success" id="{table_id}"><caption>{_e(caption)}</caption>'
+        f"<thead><tr>{heads}</tr></thead><tbody>{''.join(body)}</tbody></table>"
     )
+
+
+def _repeated_html(runs: Sequence[EvalRun]) -> str:
+    """Success over repeated, jittered executions, for the runs that measured it; empty if none."""
+    caption = f"Success over repeated executions: {REPEATED_MEANING}"
+    return _rows_html(runs, REPEATED_HEAD, repeated_cells, "repeated-table", caption)
+
+
+def _orders_html(runs: Sequence[EvalRun]) -> str:
+    """The primitive orders run by the rows that choose theirs; empty if none does."""
+    caption = f"Primitive orders run: {ORDER_MEANING}"
+    return _rows_html(runs, ORDER_HEAD, order_cells, "orders-table", caption)
 
 
 def _success_html(runs: Sequence[EvalRun]) -> str:
@@ -444,6 +464,7 @@ def render_html(
     parts.append('<h2 id="success">Task success</h2>')
     parts.append(_success_html(runs))
     parts.append(_repeated_html(runs))
+    parts.append(_orders_html(runs))
     data = figs.add("success", F.success_figure(success_rows(runs)))
     parts.append(_img(data, "success rates with 95 % intervals"))
     for name, run in zip(names, runs):
