@@ -331,6 +331,10 @@ def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeyp
             result["errors_between_hands"] = result["errors"] | {"mean_cm": [k / 10],
                                                                  "all_mean_cm": k / 10}  # fmt: skip
         (out / "evaluation.json").write_text(json.dumps(result))
+    fitted = run.run_dir("resint_multi", 1)  # one fit's summary and time; the others have none
+    fitted.mkdir(parents=True)
+    run_dirs.write_fit_summary(fitted, optimiser_steps=1234, epochs=2, interrupted=False)
+    (fitted / run_dirs.FINISHED_FILE).write_text("61.5 s\n")
     run.run()
     summary = json.loads((tmp_path / "comparison.json").read_text())
     assert summary["data_seed"] == 0 and summary["train_seeds"] == [0, 1]
@@ -347,6 +351,9 @@ def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeyp
     assert "| HDR-IL (seed 1) |" in table and "| Ridge |" in table
     hands = table.split("## Error between the hands")[1].split("\n## ")[0]
     assert "| HDR-IL (seed 1) | 0.30 ± 0.10 | 0.30 ± 0.10 |" in hands and "| Ridge |" not in hands
+    fits = table.split("## Fits")[1].split("\n## ")[0]
+    assert "| resint_multi | 1 | 1,234 | 61.5 s |" in fits
+    assert "| planner | 0 | — | — |" in fits and "ridge" not in fits  # baselines are not trained
 
 
 def test_every_row_is_paired_with_hdr_il_start_by_start(tmp_path: Path, monkeypatch) -> None:

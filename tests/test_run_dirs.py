@@ -86,3 +86,15 @@ def test_resumed_metrics_parts_are_read_first(tmp_path: Path) -> None:
 def test_run_dirs_and_results_do_not_import_torch() -> None:
     code = "import sys, hdril.run_dirs, hdril.eval.results; sys.exit('torch' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_fit_summary_round_trip_and_bad_files(tmp_path: Path) -> None:
+    assert run_dirs.optimiser_steps(tmp_path) is None  # a fit still running, or an old run
+    run_dirs.write_fit_summary(tmp_path, optimiser_steps=297, epochs=4, interrupted=False)
+    assert run_dirs.optimiser_steps(tmp_path) == 297
+    (tmp_path / run_dirs.FIT_FILE).write_text("[1]")
+    with pytest.raises(HdrilError, match=r"fit\.json: not a fit summary"):
+        run_dirs.optimiser_steps(tmp_path)
+    (tmp_path / run_dirs.FIT_FILE).write_text('{"optimiser_steps": -1}')
+    with pytest.raises(HdrilError, match="'optimiser_steps' must be a non-negative integer"):
+        run_dirs.optimiser_steps(tmp_path)

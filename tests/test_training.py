@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from hdril import run_dirs
 from hdril.models import variants as V
 from hdril.training import main
 
@@ -103,7 +104,10 @@ def test_fit_test_predict_run_directory(
     assert torch.equal(written["states"][:, 1:], again)
 
     # resume: same directory, earlier metrics kept, training continues from epoch 2
+    steps_before = run_dirs.optimiser_steps(run)
+    assert steps_before is not None and steps_before > 0
     assert main(["fit", *args, "--trainer.max_epochs", "3", "--ckpt_path", "last"]) == 0
+    assert run_dirs.optimiser_steps(run) == steps_before * 3 // 2  # counts the earlier epochs
     assert (run / "metrics.part1.csv").is_file()
     assert {r["epoch"] for r in _rows(run / "metrics.csv") if r.get("val/loss")} == {"2"}
     assert not (tmp_path / "table_lift/resint_multi/seed0-2").exists()
@@ -131,6 +135,9 @@ def test_a_step_limit_ends_with_a_validation(
     assert len(checks) == validations
     assert {r["epoch"] for r in checks} == {str(e) for e in range(validations)}
     assert _step_of(run / "checkpoints/last.ckpt") == max_steps
+    # the steps run, as the fit records them; the metrics' step column is the step being run
+    assert run_dirs.optimiser_steps(run) == max_steps
+    assert max(int(r["step"]) for r in checks) == max_steps - 1
 
 
 def test_last_checkpoint_is_the_newest_state_not_the_best(

@@ -819,6 +819,34 @@ class Reproduction:
         references = [HDR_IL] + ([HDR_IL + PUSHED] if self.request.pushes is not None else [])
         return {ref: against_reference(ref, units) for ref in references}
 
+    def fits_section(self) -> list[str]:
+        """The training each learned fit did: its optimiser steps (``fit.json``) and the wall
+        time ``hdril reproduce`` measured (``FINISHED``); the fair protocol reports both."""
+        rows = []
+        for name, seed in self.fits():
+            if self.is_baseline(name):
+                continue
+            run = self.run_dir(name, seed)
+            steps = run_dirs.optimiser_steps(run)
+            finished = run / run_dirs.FINISHED_FILE
+            wall = finished.read_text().strip() if finished.is_file() else "—"
+            rows.append(
+                f"| {name} | {seed} | {'—' if steps is None else f'{steps:,}'} | {wall} | `{run}` |"
+            )
+        if not rows:
+            return []
+        return [
+            "## Fits",
+            "",
+            "Optimiser steps each fit ran (— where its run predates `fit.json`) and the wall "
+            "time of its `hdril fit` (not a speed where fits shared the machine).",
+            "",
+            "| model | training seed | optimiser steps | wall time | run |",
+            "|---|---|---|---|---|",
+            *rows,
+            "",
+        ]
+
     def paired_section(
         self,
         units: list[tuple[str, int | None, results.EvalRun]],
@@ -935,6 +963,7 @@ class Reproduction:
                 "",
                 orders,
             ]
+        lines += self.fits_section()
         lines += self.paired_section(units, paired)
         lines += [
             "## Commands",

@@ -12,6 +12,7 @@ this module. Torch-free: the reports read curves without loading a model.
 from __future__ import annotations
 
 import csv
+import json
 import math
 import time
 from collections.abc import Mapping
@@ -27,6 +28,7 @@ CHECKPOINTS = "checkpoints"
 CONFIG_FILE = "config.yaml"
 METRICS_FILE = "metrics.csv"
 FINISHED_FILE = "FINISHED"  # written by ``hdril reproduce`` when a fit has ended
+FIT_FILE = "fit.json"  # written by ``hdril fit`` when it ends: the optimiser steps it ran
 EVALUATION_DIR = "evaluation"
 Which = Literal["best", "last"]
 
@@ -238,3 +240,27 @@ def load_curves(run_dir: str | Path) -> Curves:
         for name, rows in columns.items()
     }
     return Curves(main, series)
+
+
+def write_fit_summary(run: Path, *, optimiser_steps: int, epochs: int, interrupted: bool) -> Path:
+    """Write ``run/fit.json``: the optimiser steps the fit has run in all (a resumed fit counts
+    its earlier parts), the epochs begun, and whether it was interrupted."""
+    summary = {"optimiser_steps": optimiser_steps, "epochs": epochs, "interrupted": interrupted}
+    path = Path(run) / FIT_FILE
+    path.write_text(json.dumps(summary, indent=1) + "\n")
+    return path
+
+
+def optimiser_steps(run: Path) -> int | None:
+    """The optimiser steps a finished fit ran (``fit.json``); None for a run without one (a fit
+    still running, or one written before the file existed)."""
+    path = Path(run) / FIT_FILE
+    if not path.is_file():
+        return None
+    try:
+        steps = json.loads(path.read_text()).get("optimiser_steps")
+    except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+        raise HdrilError(f"{path}: not a fit summary (expected a JSON object)") from None
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 0:
+        raise HdrilError(f"{path}: 'optimiser_steps' must be a non-negative integer, got {steps!r}")
+    return steps

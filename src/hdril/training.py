@@ -361,6 +361,17 @@ class HdrilCLI(LightningCLI):
             loggers.append(cls(**init))
         return loggers
 
+    def after_fit(self) -> None:
+        """Record how much training the fit did (``run_dirs.FIT_FILE``), so step counts are read
+        off the run instead of a metrics column whose step is the one being run."""
+        if self.trainer.is_global_zero:
+            run_dirs.write_fit_summary(
+                self.run_dir,
+                optimiser_steps=int(self.trainer.global_step),
+                epochs=int(self.trainer.current_epoch),
+                interrupted=bool(self.trainer.interrupted),
+            )
+
     def instantiate_trainer(self, **kwargs: Any) -> Trainer:
         cfg = self.config[self.subcommand]
         if _is_launched_child():
