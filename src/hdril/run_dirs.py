@@ -244,7 +244,7 @@ def load_curves(run_dir: str | Path) -> Curves:
 
 def write_fit_summary(run: Path, *, optimiser_steps: int, epochs: int, interrupted: bool) -> Path:
     """Write ``run/fit.json``: the optimiser steps the fit has run in all (a resumed fit counts
-    its earlier parts), the epochs begun, and whether it was interrupted."""
+    its earlier parts), the epochs it completed, and whether it was interrupted."""
     summary = {"optimiser_steps": optimiser_steps, "epochs": epochs, "interrupted": interrupted}
     path = Path(run) / FIT_FILE
     path.write_text(json.dumps(summary, indent=1) + "\n")
@@ -252,8 +252,9 @@ def write_fit_summary(run: Path, *, optimiser_steps: int, epochs: int, interrupt
 
 
 def optimiser_steps(run: Path) -> int | None:
-    """The optimiser steps a finished fit ran (``fit.json``); None for a run without one (a fit
-    still running, or one written before the file existed)."""
+    """The optimiser steps a fit ran when it last ended (``fit.json``; a resumed fit still
+    running shows its earlier part's); None for a run without one (a first fit still running,
+    or one written before the file existed)."""
     path = Path(run) / FIT_FILE
     if not path.is_file():
         return None
