@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import math
 import zipfile
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -688,13 +688,20 @@ def repeated_cells(run: EvalRun) -> list[str] | None:
     ]
 
 
+def rows_markdown(
+    runs: Sequence[EvalRun], head: Sequence[str], cells_of: Callable[[EvalRun], list[str] | None]
+) -> str:
+    """A Markdown table of the runs ``cells_of`` has cells for, under ``head``; empty if none."""
+    rows = [[r.label, *cells] for r in runs if (cells := cells_of(r)) is not None]
+    if not rows:
+        return ""
+    return markdown_table(["model", *head], rows) + "\n"
+
+
 def repeated_markdown(runs: Sequence[EvalRun]) -> str:
     """The success over repeated, jittered executions (``--executions``) of the runs that
     measured it, as Markdown; empty when none did."""
-    rows = [[r.label, *cells] for r in runs if (cells := repeated_cells(r)) is not None]
-    if not rows:
-        return ""
-    return markdown_table(["model", *REPEATED_HEAD], rows) + "\n"
+    return rows_markdown(runs, REPEATED_HEAD, repeated_cells)
 
 
 REPEATED_MEANING = (
@@ -748,10 +755,7 @@ def order_cells(run: EvalRun) -> list[str] | None:
 def order_markdown(runs: Sequence[EvalRun]) -> str:
     """The primitive orders that the runs choosing theirs executed, as Markdown; empty when
     none chose one."""
-    rows = [[r.label, *cells] for r in runs if (cells := order_cells(r)) is not None]
-    if not rows:
-        return ""
-    return markdown_table(["model", *ORDER_HEAD], rows) + "\n"
+    return rows_markdown(runs, ORDER_HEAD, order_cells)
 
 
 ORDER_MEANING = (
