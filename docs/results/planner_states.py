@@ -25,12 +25,10 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from hdril.control.parallel import execute_many
-from hdril.data.reader import DemoDataset
-from hdril.data.spec import DataSpec
+from hdril.eval.evaluate import EvaluationRequest, project
 from hdril.models.loading import load_checkpoint
 
 
@@ -43,85 +41,67 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--out", type=Path, help="also write the counts here as JSON")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    dataset = DemoDataset(args.test)
-    meta = dataset.meta
-    arrays = dataset.load(("states", "parameters", "sequence"))
-    spec = DataSpec.from_meta(meta)
+    # the demonstrations as ``hdril evaluate --expert`` executes them; ``project`` only reads,
+    # so its ``out`` is never written
+    request = EvaluationRequest(args.test, out=args.test.parent / "unused", max_starts=args.limit)
+    replay = project(request)
+    spec, starts = replay.spec, replay.num_starts
     planner = load_checkpoint(args.planner).eval()
-    starts = len(arrays.states) if args.limit is None else min(args.limit, len(arrays.states))
-    jobs = []
-    for i in range(starts):
-        s = int(arrays.sequence[i])
-        ticks = spec.sequence_ticks(s)
-        primitive = spec.tick_primitives(s)[:ticks]
-        jobs.append(
-            (i, arrays.parameters[i], arrays.states[i][:ticks].astype(np.float64), primitive)
-        )
     print(f"executing {starts} demonstrations ...", flush=True)
-    executed = execute_many(meta, jobs, workers=args.workers)
+    executed = execute_many(replay.meta, replay.jobs(), workers=args.workers)
     names = [*spec.primitive_names, "done"]
-    right: dict[str, collections.Counter[str]] = {
-        source: collections.Counter() for source in ("demonstration", "tracked")
-    }
-    wrong: dict[str, collections.Counter[tuple[str, str]]] = {
-        source: collections.Counter() for source in right
-    }
-    boundaries: collections.Counter[str] = collections.Counter()
-    successes = 0
+    sources = ("demonstration", "tracked")
+    decisions: collections.Counter[str] = collections.Counter()
+    # per source and boundary, what the planner chose
+    chosen = {src: collections.defaultdict(collections.Counter) for src in sources}
     for i, result in enumerate(executed):
-        successes += bool(result.success)
-        s = int(arrays.sequence[i])
+        s = int(replay.sequence[i])
         order = spec.primitive_sequences[s]
         ends = [spec.observed] + [end for _, _, end in spec.sequence_bounds(s)]
-        states = {
-            "demonstration": arrays.states[i][: ends[-1]],
-            "tracked": result.states[: ends[-1]],
-        }
+        states = {"demonstration": replay.demos[i][: ends[-1]], "tracked": result.states}
         for position, end in enumerate(ends):
             expected = names[order[position]] if position < len(order) else "done"
-            ran = list(order[:position])
             label = f"{position + 1}: {expected}"
-            boundaries[label] += 1
+            decisions[label] += 1
             for source, trajectory in states.items():
-                batch = torch.as_tensor(np.asarray(trajectory), dtype=torch.float32).unsqueeze(0)
+                batch = torch.as_tensor(trajectory[:end], dtype=torch.float32).unsqueeze(0)
                 with torch.no_grad():
-                    choice = names[int(planner.predict_next(batch, end, ran=ran)[0].argmax())]
-                if choice == expected:
-                    right[source][label] += 1
-                else:
-                    wrong[source][(label, choice)] += 1
+                    probs = planner.predict_next(batch, end, ran=list(order[:position]))
+                chosen[source][label][names[int(probs[0].argmax())]] += 1
+
+    def right(source: str, label: str) -> int:
+        return chosen[source][label][label.split(": ", 1)[1]]
+
+    def commonest_wrong(source: str, label: str) -> str | None:
+        expected = label.split(": ", 1)[1]
+        wrong = [(c, n) for c, n in chosen[source][label].most_common() if c != expected]
+        return f"{wrong[0][0]} ({wrong[0][1]})" if wrong else None
+
+    successes = sum(bool(r.success) for r in executed)
     print(f"replayed demonstrations succeeded on {successes} of {starts}")
     print(f"{'boundary (next primitive)':28s} {'demonstration':>14s} {'tracked':>9s}")
-    for label in boundaries:
-        shares = [right[src][label] / boundaries[label] for src in right]
-        print(f"{label:28s} {100 * shares[0]:13.1f}% {100 * shares[1]:8.1f}%")
-    total = sum(boundaries.values())
-    for source in right:
-        print(f"all boundaries, {source}: {100 * sum(right[source].values()) / total:.1f} %")
+    for label, n in decisions.items():
+        shares = [100 * right(src, label) / n for src in sources]
+        print(f"{label:28s} {shares[0]:13.1f}% {shares[1]:8.1f}%")
+    total = sum(decisions.values())
+    for src in sources:
+        share = 100 * sum(right(src, label) for label in decisions) / total
+        print(f"all boundaries, {src}: {share:.1f} %")
     if args.out:
+        boundaries = {
+            label: {
+                "decisions": n,
+                **{f"right_{src}": right(src, label) for src in sources},
+                **{f"commonest_wrong_{src}": commonest_wrong(src, label) for src in sources},
+            }
+            for label, n in decisions.items()
+        }
         summary = {
             "test": str(args.test),
             "planner": str(args.planner),
             "starts": starts,
             "replay_successes": successes,
-            "boundaries": {
-                label: {
-                    "decisions": boundaries[label],
-                    **{f"right_{src}": right[src][label] for src in right},
-                    **{
-                        f"commonest_wrong_{src}": next(
-                            (
-                                f"{c} ({n})"
-                                for (lb, c), n in wrong[src].most_common()
-                                if lb == label
-                            ),
-                            None,
-                        )
-                        for src in right
-                    },
-                }
-                for label in boundaries
-            },
+            "boundaries": boundaries,
         }
         args.out.write_text(json.dumps(summary, indent=1) + "\n")
     return 0

@@ -259,9 +259,12 @@ def optimiser_steps(run: Path) -> int | None:
     if not path.is_file():
         return None
     try:
-        steps = json.loads(path.read_text()).get("optimiser_steps")
-    except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
-        raise HdrilError(f"{path}: not a fit summary (expected a JSON object)") from None
+        summary = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        summary = None
+    if not isinstance(summary, dict):
+        raise HdrilError(f"{path}: not a fit summary (expected a JSON object)")
+    steps = summary.get("optimiser_steps")
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < 0:
         raise HdrilError(f"{path}: 'optimiser_steps' must be a non-negative integer, got {steps!r}")
     return steps
