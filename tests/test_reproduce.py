@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shlex
 import shutil
 from pathlib import Path
 
@@ -29,8 +30,9 @@ def test_every_table_2_variant_has_a_table_lift_config() -> None:
 def test_unknown_variants_and_scales_are_named(tmp_path: Path) -> None:
     with pytest.raises(HdrilError, match=r"no config .*transformer"):
         available_variants(CONF, "table_lift", ("gru_gru", "transformer"))
-    with pytest.raises(HdrilError, match="HDR-IL needs the resint_multi"):
-        available_variants(CONF, "table_lift", ("gru_gru",))
+    with pytest.raises(HdrilError, match=r"--progress-planner .* needs the resint_multi"):
+        Reproduction(ReproduceRequest("table_lift", "small", tmp_path, conf_dir=CONF,
+                                      variants=("gru_gru",), progress_planner=True))  # fmt: skip
     with pytest.raises(HdrilError, match="--scale must be one of"):
         Reproduction(ReproduceRequest("table_lift", "huge", tmp_path, conf_dir=CONF))
     with pytest.raises(HdrilError, match=r"--task: unknown task 'table_flip'"):
@@ -76,7 +78,9 @@ def test_step_budgets_replace_the_time_budget(tmp_path: Path, capsys) -> None:
     assert "--trainer.max_steps" not in gru and gru[gru.index("--trainer.max_time") + 1] != "null"
     for steps, budgets, message in (
         ({"transformer": 5}, {}, "--steps transformer=...: no such model"),
-        ({"gru_gru": 0}, {}, "expected a positive step count"),
+        ({"gru_gru": 0}, {}, "expected positive step counts"),
+        ({"gru_gru": (5, 0)}, {}, "expected positive step counts"),
+        ({"gru_gru": (5, 6)}, {}, r"2 step counts for 1 training seeds \(0\)"),
         ({"gru_gru": 5}, {"gru_gru": "00:00:01:00"}, "give one budget per model"),
     ):
         with pytest.raises(HdrilError, match=message):
@@ -85,13 +89,63 @@ def test_step_budgets_replace_the_time_budget(tmp_path: Path, capsys) -> None:
     bad = ["reproduce", "--task", "table_lift", "--scale", "small", "--out", str(tmp_path / "o")]
     assert hdril([*bad, "--steps", "gru_gru"]) == 2
     assert "expected NAME=STEPS" in capsys.readouterr().err
+    assert hdril([*bad, "--steps", "gru_gru=5,x"]) == 2
+    assert "one count per --seeds entry" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_step_budgets_per_training_seed(tmp_path: Path, monkeypatch) -> None:
+    """--steps NAME=N0,N1,N2: each training seed its own count, in --seeds order (e.g. each
+    seed's timed fit on another machine); a single count still applies to every seed."""
+    request = ReproduceRequest(
+        "table_lift", "paper", tmp_path, conf_dir=CONF, seeds=(2, 0, 1),
+        steps={"gru_gru_multi": (1150, 1333, 1153), "planner": 40},
+        variants=("resint_multi", "gru_gru_multi"), baselines=(),
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    for seed, steps in ((2, "1150"), (0, "1333"), (1, "1153")):
+        args = run.fit_args("gru_gru_multi", seed)
+        assert args[args.index("--trainer.max_steps") + 1] == steps
+        assert args[args.index("--seed_everything") + 1] == str(seed)
+        planner = run.fit_args("planner", seed)
+        assert planner[planner.index("--trainer.max_steps") + 1] == "40"
+        assert "--trainer.max_steps" not in run.fit_args("resint_multi", seed)
+    assert "--steps gru_gru_multi=1150,1333,1153" in request.command_line()
+    with pytest.raises(HdrilError, match="one count per training seed, and 5 is none"):
+        request.steps_of("gru_gru_multi", 5)
+    import hdril.reproduce as reproduce
+
+    seen: list[ReproduceRequest] = []
+    monkeypatch.setattr(reproduce.Reproduction, "run", lambda self: seen.append(self.request))
+    assert hdril(shlex.split(request.command_line())[1:]) == 0
+    assert seen[0].steps == request.steps
+
+
+def test_variants_without_hdr_ils_dynamics_model_train_only_those(tmp_path: Path) -> None:
+    """--variants without resint_multi: no planner fit, no HDR-IL row, no planner recipe; the
+    variants named and the baselines compared on their own."""
+    request = ReproduceRequest(
+        "table_lift", "paper", tmp_path, conf_dir=CONF, seeds=(0, 1), tune=2,
+        variants=("gru_gru_multi", "resint"), baselines=("ridge",),
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    assert not run.has_hdr_il
+    assert run.fits() == [
+        ("gru_gru_multi", 0), ("resint", 0), ("gru_gru_multi", 1), ("resint", 1), ("ridge", 0)
+    ]  # fmt: skip
+    assert run.families() == ["multi", "single"]
+    rows = [row for _, _, row, _ in run.evaluation_units()]
+    assert rows == ["expert", "gru_gru_multi", "resint", "gru_gru_multi", "resint", "ridge"]
+    assert run.paired_section([], run.paired_with_hdr_il([])) == []
+    with_it = Reproduction(
+        dataclasses.replace(request, variants=("gru_gru_multi", "resint_multi")), say=print
+    )
+    assert with_it.has_hdr_il and ("planner", 1) in with_it.fits()
+    assert "hdr_il" in [row for _, _, row, _ in with_it.evaluation_units()]
 
 
 def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatch) -> None:
     """comparison.md's ``hdril reproduce`` line, run again, asks for exactly the same run."""
-    import shlex
-
     import hdril.reproduce as reproduce
 
     request = ReproduceRequest(

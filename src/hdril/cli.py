@@ -370,9 +370,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     steps = {}
     for item in args.steps:
         name, sep, value = item.partition("=")
-        if not sep or not value.isdigit():
-            raise HdrilError(f"--steps {item!r}: expected NAME=STEPS, e.g. resint_multi=911")
-        steps[name] = int(value)
+        counts = value.split(",")
+        if not sep or not all(c.isdigit() for c in counts):
+            raise HdrilError(
+                f"--steps {item!r}: expected NAME=STEPS or NAME=STEPS,STEPS,... (one count per "
+                "--seeds entry), e.g. resint_multi=911 or resint_multi=1333,1153,1150"
+            )
+        steps[name] = int(value) if len(counts) == 1 else tuple(int(c) for c in counts)
     request = ReproduceRequest(
         task=args.task,
         scale=args.scale,
@@ -748,10 +752,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--steps",
         action="append",
         default=[],
-        metavar="NAME=STEPS",
+        metavar="NAME=STEPS[,STEPS...]",
         help="train a model for this many optimiser steps with no time limit, instead of the "
         "scale's time budget: e.g. the step count its timed fit reached on another machine, so "
-        "seeds trained on machines of different speeds get the same training",
+        "seeds trained on machines of different speeds get the same training; one count per "
+        "training seed (in --seeds order) gives each seed its own",
     )
     rp.add_argument(
         "--tune",

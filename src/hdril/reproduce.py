@@ -155,7 +155,9 @@ class ReproduceRequest:
     gifs: int = 1
     extra_fit_args: tuple[str, ...] = ()
     budgets: dict[str, str] = field(default_factory=dict)  # overrides of the scale's budgets
-    steps: dict[str, int] = field(default_factory=dict)  # optimiser-step budgets, no time limit
+    # optimiser-step budgets, no time limit: one count for every training seed, or one per
+    # seed in ``train_seeds`` order (e.g. each seed's timed fit on another machine)
+    steps: dict[str, int | tuple[int, ...]] = field(default_factory=dict)
     seeds: tuple[int, ...] | None = None  # training seeds; None: just ``seed``
     baselines: tuple[str, ...] | None = None  # None: BASELINE_ROWS with a config; (): none
     tune: int | None = None  # trials of each family's recipe study; None: no tuning
@@ -170,6 +172,16 @@ class ReproduceRequest:
     @property
     def train_seeds(self) -> tuple[int, ...]:
         return (self.seed,) if self.seeds is None else self.seeds
+
+    def steps_of(self, model: str, seed: int) -> int | None:
+        """The optimiser steps ``model`` trains for with training ``seed`` (None: a time
+        budget)."""
+        steps = self.steps.get(model)
+        if not isinstance(steps, tuple):
+            return steps
+        if seed not in self.train_seeds:
+            raise HdrilError(f"--steps {model}: one count per training seed, and {seed} is none")
+        return steps[self.train_seeds.index(seed)]
 
     def command_line(self) -> str:
         """The ``hdril reproduce`` invocation that makes this request, every option spelled out."""
@@ -186,7 +198,8 @@ class ReproduceRequest:
         for name, budget in sorted(self.budgets.items()):
             args += ["--budget", f"{name}={budget}"]
         for name, steps in sorted(self.steps.items()):
-            args += ["--steps", f"{name}={steps}"]
+            counts = steps if isinstance(steps, tuple) else (steps,)
+            args += ["--steps", f"{name}={','.join(str(n) for n in counts)}"]
         if self.seeds is not None:
             args += ["--seeds", *(str(s) for s in self.seeds)]
         if self.baselines is not None:
@@ -242,8 +255,17 @@ class ReproduceRequest:
                     f"--steps {name}=...: no such model; one of {PLANNER}, "
                     f"{', '.join(learned_names())}"
                 )
-            if not 1 <= steps <= 10**9:
-                raise HdrilError(f"--steps {name}={steps}: expected a positive step count")
+            counts = steps if isinstance(steps, tuple) else (steps,)
+            shown = ",".join(str(n) for n in counts)
+            if not counts or not all(1 <= n <= 10**9 for n in counts):
+                raise HdrilError(f"--steps {name}={shown}: expected positive step counts")
+            if isinstance(steps, tuple) and len(steps) != len(self.train_seeds):
+                raise HdrilError(
+                    f"--steps {name}={shown}: {len(steps)} step counts for "
+                    f"{len(self.train_seeds)} training seeds "
+                    f"({', '.join(str(s) for s in self.train_seeds)}); give one count, or one "
+                    "per seed in --seeds order"
+                )
             if name in self.budgets:
                 raise HdrilError(f"--steps {name} and --budget {name}: give one budget per model")
         if not 1 <= self.executions <= 1000:
@@ -290,6 +312,13 @@ def _hdr_il_parts() -> tuple[str, ...]:
     return hdr_il.made_of
 
 
+def _hdr_il_dynamics() -> str:
+    """HDR-IL's dynamics model: the variant whose presence among ``--variants`` brings
+    HDR-IL's row (and the planner's fit) into a run."""
+    (dynamics,) = [part for part in _hdr_il_parts() if part != PLANNER]
+    return dynamics
+
+
 def available_variants(conf_dir: Path, task: str, wanted: tuple[str, ...] | None) -> list[str]:
     """Table 2 variants with a config for ``task`` (or exactly ``wanted``, each checked)."""
     names = list(wanted or [v for v in TABLE_2 if (conf_dir / task / f"{v}.yaml").is_file()])
@@ -298,10 +327,7 @@ def available_variants(conf_dir: Path, task: str, wanted: tuple[str, ...] | None
             raise HdrilError(f"no config {conf_dir / task / name}.yaml for variant {name!r}")
     if not names:
         raise HdrilError(f"{conf_dir / task}: no variant configs (*.yaml) there; pass --conf-dir")
-    dynamics = [part for part in _hdr_il_parts() if part != PLANNER]
-    if not set(dynamics) <= set(names):
-        raise HdrilError(f"{label(HDR_IL)} needs the {', '.join(dynamics)} variant")
-    if not (conf_dir / task / f"{PLANNER}.yaml").is_file():
+    if _hdr_il_dynamics() in names and not (conf_dir / task / f"{PLANNER}.yaml").is_file():
         raise HdrilError(f"no planner config {conf_dir / task / PLANNER}.yaml")
     return names
 
@@ -438,6 +464,13 @@ class Reproduction:
         self.conf = find_conf_dir(request.conf_dir)
         self.conf_task = task_class(request.task).configs_name()
         self.variants = available_variants(self.conf, self.conf_task, request.variants)
+        # HDR-IL's row (and the planner's fit) come with its dynamics model among the variants
+        self.has_hdr_il = _hdr_il_dynamics() in self.variants
+        if request.progress_planner and not self.has_hdr_il:
+            raise HdrilError(
+                f"--progress-planner retrains {label(HDR_IL)}'s planner; it needs the "
+                f"{_hdr_il_dynamics()} variant among --variants"
+            )
         self.baselines = available_baselines(self.conf, self.conf_task, request.baselines)
         self.several_orders = len(task_class(request.task).sequences()) > 1
         self.choosers = self.order_choosers()
@@ -456,6 +489,8 @@ class Reproduction:
         other variant beside it, then the planner (the shortest budget, so the slot it frees is
         not left waiting on a long fit), then the rest."""
         hdr_il = _hdr_il_parts()
+        if not self.has_hdr_il:
+            return list(self.variants)
         dynamics = [n for n in hdr_il if n != PLANNER and n in self.variants]
         others = [n for n in self.variants if n not in hdr_il]
         planners = [PLANNER, PROGRESS_PLANNER] if self.request.progress_planner else [PLANNER]
@@ -487,7 +522,7 @@ class Reproduction:
     def families(self) -> list[str]:
         """The learned families of this run (single, multi, planner), each tuned once."""
         found: list[str] = []
-        for name in [*self.variants, PLANNER]:
+        for name in [*self.variants, *([PLANNER] if self.has_hdr_il else [])]:
             row = entry(name)
             if row is not None and row.family in TUNED_FAMILIES and row.family not in found:
                 found.append(row.family)
@@ -605,8 +640,9 @@ class Reproduction:
             budget = (
                 req.budgets.get(model) or self.scale.budgets.get(model) or self.scale.default_budget
             )
-            if model in req.steps:  # e.g. the step count another machine's timed fit reached
-                args += ["--trainer.max_steps", str(req.steps[model]), "--trainer.max_time", "null"]
+            steps = req.steps_of(model, seed)
+            if steps is not None:  # e.g. the step count another machine's timed fit reached
+                args += ["--trainer.max_steps", str(steps), "--trainer.max_time", "null"]
             elif budget:
                 args += ["--trainer.max_time", budget]
         if name in RETRAINED:
@@ -744,7 +780,7 @@ class Reproduction:
         def best(name: str, seed: int | None = None) -> str:
             return str(run_dirs.checkpoint(self.run_dir(name, seed)))
 
-        (dynamics,) = [part for part in _hdr_il_parts() if part != PLANNER]
+        dynamics = _hdr_il_dynamics()
         units: list[tuple[str, list[str], str, int | None]] = [
             (EXPERT, ["--expert", *common(req.seed)], EXPERT, None)
         ]
@@ -755,8 +791,10 @@ class Reproduction:
         for seed in req.train_seeds:
             suffix = suffix_of(seed)
             hdr_il = ["--ckpt", best(dynamics, seed), "--planner", best(PLANNER, seed)]
-            units.append((HDR_IL + suffix, [*hdr_il, *common(seed)], HDR_IL, seed))
-            if self.several_orders:  # the planner kept to the declared orders, beside its own
+            if self.has_hdr_il:
+                units.append((HDR_IL + suffix, [*hdr_il, *common(seed)], HDR_IL, seed))
+            # the planner kept to the declared orders, beside its own
+            if self.has_hdr_il and self.several_orders:
                 declared = [*hdr_il, "--planner-orders", "declared", *common(seed)]
                 units.append((HDR_IL_DECLARED + suffix, declared, HDR_IL_DECLARED, seed))
             if req.progress_planner:
@@ -854,6 +892,8 @@ class Reproduction:
     ) -> list[str]:
         from hdril.eval.paired import against_reference_table
 
+        if not any(paired.values()):
+            return []
         labels = {row: run.label for row, _, run in units}
         lines = [
             f"## {label(HDR_IL)} against every row, start by start",
