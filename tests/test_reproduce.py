@@ -365,9 +365,8 @@ def _two_seed_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Reproducti
     return run
 
 
-def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeypatch) -> None:
-    """With every evaluation already on disk, run() only aggregates: rows, seeds, per-seed."""
-    run = _two_seed_run(tmp_path, monkeypatch)
+def _write_evaluations(run: Reproduction, tmp_path: Path) -> None:
+    """A small made-up ``evaluation.json`` for every evaluation of ``run``: unit k errs k cm."""
     for k, (name, _, row, _seed) in enumerate(run.evaluation_units()):
         out = tmp_path / "eval" / name
         out.mkdir(parents=True)
@@ -385,6 +384,12 @@ def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeyp
             result["errors_between_hands"] = result["errors"] | {"mean_cm": [k / 10],
                                                                  "all_mean_cm": k / 10}  # fmt: skip
         (out / "evaluation.json").write_text(json.dumps(result))
+
+
+def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeypatch) -> None:
+    """With every evaluation already on disk, run() only aggregates: rows, seeds, per-seed."""
+    run = _two_seed_run(tmp_path, monkeypatch)
+    _write_evaluations(run, tmp_path)
     fitted = run.run_dir("resint_multi", 1)  # one fit's summary and time; the others have none
     fitted.mkdir(parents=True)
     run_dirs.write_fit_summary(fitted, optimiser_steps=1234, epochs=2, interrupted=False)
@@ -408,6 +413,26 @@ def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeyp
     fits = table.split("## Fits")[1].split("\n## ")[0]
     assert "| resint_multi | 1 | 1,234 | 61.5 s |" in fits
     assert "| planner | 0 | — | — |" in fits and "ridge" not in fits  # baselines are not trained
+
+
+def test_a_comparison_without_hdr_il(tmp_path: Path, monkeypatch) -> None:
+    """--variants without resint_multi: comparison.md has the variants and baselines, no
+    HDR-IL row, no pairing with it, and no planner among the fits."""
+    request = ReproduceRequest(
+        "table_lift", "small", tmp_path, conf_dir=CONF, seeds=(0, 1),
+        variants=("gru_gru_multi",), baselines=("ridge",),
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    monkeypatch.setattr(run, "generate", lambda: None)
+    _write_evaluations(run, tmp_path)
+    run.run()
+    summary = json.loads((tmp_path / "comparison.json").read_text())
+    assert [r["row"] for r in summary["over_seeds"]] == ["expert", "gru_gru_multi", "ridge"]
+    assert summary["paired_with_hdr_il"] == {"hdr_il": []}
+    table = (tmp_path / "comparison.md").read_text()
+    assert "HDR-IL" not in table and "| gru_gru_multi (seed 1) |" in table
+    fits = table.split("## Fits")[1].split("\n## ")[0]
+    assert "| gru_gru_multi | 1 | — | — |" in fits and "planner" not in fits
 
 
 def test_every_row_is_paired_with_hdr_il_start_by_start(tmp_path: Path, monkeypatch) -> None:
