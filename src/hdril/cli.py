@@ -357,6 +357,25 @@ def cmd_paired(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_planner_states(args: argparse.Namespace) -> int:
+    from hdril.eval.planner_states import planner_states
+    from hdril.jsonsafe import write_json
+
+    if args.json:
+        check_output_path(args.json, "--json", overwrite=args.overwrite, suffixes=(".json",))
+    if args.limit is not None and args.limit < 1:
+        raise HdrilError(f"--limit must be >= 1 start, got {args.limit}")
+    if args.workers < 1:
+        raise HdrilError(f"--workers must be >= 1, got {args.workers}")
+    test, planner = Path(args.test), Path(args.planner)
+    found = planner_states(test, planner, workers=args.workers, limit=args.limit)
+    print(found.markdown(), end="")
+    if args.json:
+        write_json(Path(args.json), found.to_json(test, planner))
+        print(f"{args.json}: the choices per boundary")
+    return 0
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from hdril.reproduce import ReproduceRequest, Reproduction
 
@@ -698,6 +717,22 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--json", type=path_arg, help="also write the figures to this .json file")
     pr.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
     pr.set_defaults(func=cmd_paired)
+
+    ps = sub.add_parser(
+        "planner-states",
+        help="a planner's choices on the demonstrations' states and on the tracked ones",
+        description="Replays each held-out demonstration through the tracking controller and "
+        "asks PLANNER at every boundary of its true order what comes next, once reading the "
+        "demonstration's states and once the states the tracker reached: the share of right "
+        "choices per boundary and the commonest wrong one.",
+    )
+    ps.add_argument("test", type=path_arg, help="held-out demonstrations (.h5)")
+    ps.add_argument("planner", type=path_arg, help="planner checkpoint (.ckpt)")
+    ps.add_argument("--workers", type=int, default=1, help="simulator processes")
+    ps.add_argument("--limit", type=int, help="only the first LIMIT starts (a quick check)")
+    ps.add_argument("--json", type=path_arg, help="also write the counts to this .json file")
+    ps.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
+    ps.set_defaults(func=cmd_planner_states)
 
     rp = sub.add_parser(
         "reproduce",
