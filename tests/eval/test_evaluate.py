@@ -14,7 +14,13 @@ from hdril.data.datamodule import DemoDataModule
 from hdril.data.reader import DemoDataset
 from hdril.errors import HdrilError
 from hdril.eval import results
-from hdril.eval.evaluate import EvaluationRequest, default_label, error_table, evaluate
+from hdril.eval.evaluate import (
+    EvaluationRequest,
+    data_digest,
+    default_label,
+    error_table,
+    evaluate,
+)
 from hdril.eval.stats import Rate, wilson_interval
 from tests.conftest import fit_tiny
 
@@ -69,9 +75,25 @@ def test_expert_through_the_control_path_is_the_upper_bound(
     assert hands["names"] == result["errors"]["names"] and hands["group_by"] == "primitive"
     assert max(hands["mean_cm"]) == 0.0 and hands["all_mean_cm"] == 0.0
     assert json.loads((out / "evaluation.json").read_text()) == result
+    arrays = DemoDataset(table_lift_test).load(("states", "sequence"))
+    assert result["test_digest"] == data_digest(arrays.states, arrays.sequence)
     with np.load(out / "projections.npz") as npz:
         np.testing.assert_array_equal(npz["demo"], npz["mean"])
         assert npz["std"].shape == (4, 70, 21) and not npz["std"].any()
+
+
+def test_the_data_digest_names_the_data_not_the_file() -> None:
+    """Equal for equal demonstrations (whatever dtype holds them), different when one state or
+    one primitive order differs: how data regenerated under the same path is told apart."""
+    rng = np.random.default_rng(0)
+    demos, sequence = rng.normal(size=(3, 5, 4)).astype(np.float32), np.array([0, 1, 0])
+    digest = data_digest(demos, sequence)
+    assert len(digest) == 16 and int(digest, 16) >= 0
+    assert data_digest(demos.astype(np.float64), sequence.astype(np.int32)) == digest
+    nudged = demos.copy()
+    nudged[2, 4, 3] = np.nextafter(nudged[2, 4, 3], np.float32(np.inf))
+    assert data_digest(nudged, sequence) != digest
+    assert data_digest(demos, np.array([0, 1, 1])) != digest
 
 
 def test_the_expert_on_several_primitive_orders_runs_each_demo_to_its_own_end(

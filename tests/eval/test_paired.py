@@ -123,6 +123,11 @@ def test_evaluations_of_other_starts_or_pushes_are_refused(tmp_path: Path) -> No
     other = load_run(_eval(tmp_path, "other", [True, True, False], test_path="data/other.h5"))
     with pytest.raises(HdrilError, match="test file"):
         pair_runs(a, other)
+    same_data = load_run(_eval(tmp_path, "d1", [True, True, False], test_digest="0123abcd"))
+    regenerated = load_run(_eval(tmp_path, "d2", [True, False, False], test_digest="99990000"))
+    with pytest.raises(HdrilError, match=r"demonstrations differ .*0123abcd against 99990000"):
+        pair_runs(same_data, regenerated)
+    assert pair_runs(same_data, a).only_b == 0  # a record without a digest (older) still pairs
     with pytest.raises(HdrilError, match="no re-planned outcome for 3 of its starts"):
         pair_runs(a, a, "replanned")
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
+import hashlib
 import math
 import shlex
 import sys
@@ -251,6 +252,14 @@ StageProgress = Callable[[str, int, int], None]  # stage, done, total
 
 def _stage(progress: StageProgress | None, stage: str) -> Callable[[int, int], None] | None:
     return None if progress is None else (lambda done, total: progress(stage, done, total))
+
+
+def data_digest(demos: np.ndarray, sequence: np.ndarray) -> str:
+    """A short hash of the evaluated demonstrations' states and primitive orders (float32 and
+    int64 bytes): equal for the same data, whatever file or path holds it."""
+    digest = hashlib.sha256(np.ascontiguousarray(demos, dtype=np.float32).tobytes())
+    digest.update(np.ascontiguousarray(sequence, dtype=np.int64).tobytes())
+    return digest.hexdigest()[:16]
 
 
 def project(
@@ -519,6 +528,9 @@ def record(
         "train_run": _run_dir(request.checkpoint),
         "planner_run": _run_dir(request.planner),
         "test_path": str(request.test_path),
+        # the held-out demonstrations' content: two files of one path (data regenerated on
+        # another machine) are told apart, so their starts are never paired as the same trials
+        "test_digest": data_digest(p.demos, p.sequence),
         "num_starts": n,
         "samples": request.samples if model is not None else 0,
         "seed": request.seed,

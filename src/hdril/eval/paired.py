@@ -252,6 +252,11 @@ def _check_paired(a: EvalRun, b: EvalRun, starts_a: set[int], starts_b: set[int]
         problems.append(f"task {a.task!r} against {b.task!r}")
     if a.test_path and b.test_path and a.test_path != b.test_path:
         problems.append(f"test file {a.test_path} against {b.test_path}")
+    elif a.test_digest and b.test_digest and a.test_digest != b.test_digest:
+        problems.append(
+            f"the held-out demonstrations differ (test digest {a.test_digest} against "
+            f"{b.test_digest}): the same path holds other data, e.g. regenerated elsewhere"
+        )
     if a.push_seed != b.push_seed:
         problems.append(f"push seed {a.push_seed} against {b.push_seed}")
     if starts_a != starts_b:

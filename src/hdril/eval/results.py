@@ -176,6 +176,8 @@ class EvalRun:
     study: str
     train_seed: int | None = None
     push_seed: int | None = None  # the --pushes seed that disturbed the rollouts; None: none
+    # ``hdril.eval.evaluate.data_digest`` of the held-out demonstrations; None in older records
+    test_digest: str | None = None
     # the error of one gripper's position relative to the other's (``hdril.eval.hands``);
     # None in records written before it was measured, or for a state without two grippers
     hand_errors: ErrorTable | None = None
@@ -491,6 +493,7 @@ def parse_run(data: Any, path: Path, study: str | None = None, where: str | None
         study=study or path.parent.name or "runs",
         train_seed=train_seed(train_run),
         push_seed=_push_seed(data.get("pushes"), where),
+        test_digest=_digest(data.get("test_digest"), where),
         hand_errors=_errors(data.get("errors_between_hands"), where, "errors_between_hands"),
         repeated_open_loop=_repeated(repeated.get("open_loop"), where, "open_loop"),
         repeated_replanned=_repeated(repeated.get("replanned"), where, "replanned"),
@@ -504,6 +507,14 @@ def _push_seed(value: Any, where: str) -> int | None:
     if not isinstance(value, Mapping) or "seed" not in value:
         raise HdrilError(f"{where}: 'pushes' must be null or an object with a 'seed'")
     return int(_number(value["seed"], where, "pushes.seed") or 0)
+
+
+def _digest(value: Any, where: str) -> str | None:
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value:
+        raise HdrilError(f"{where}: 'test_digest' must be null or a non-empty string")
+    return value
 
 
 # -- writing ------------------------------------------------------------------------------------
