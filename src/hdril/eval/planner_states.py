@@ -165,7 +165,7 @@ def planner_states(
         boundaries=tally(
             model,
             replay.spec,
-            [demo for demo in replay.demos],
+            list(replay.demos),
             [int(s) for s in replay.sequence],
             [r.states for r in executed],
         ),
