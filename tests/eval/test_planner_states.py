@@ -108,3 +108,6 @@ def test_cli_on_replayed_table_lift_demos(
     assert "already exists" in capsys.readouterr().err and out.read_text() == written
     assert hdril([*args[:3], "--limit", "0"]) == 2
     assert "--limit must be >= 1 start, got 0" in capsys.readouterr().err
+    dynamics = fit_tiny("gru_gru", table_lift_train, table_lift_test, tmp_path, "table_lift", 1)
+    assert hdril(["planner-states", str(table_lift_test), str(dynamics)]) == 2
+    assert "a GruGru checkpoint, not a planner's" in capsys.readouterr().err

@@ -29,6 +29,7 @@ import torch
 from torch import Tensor
 
 from hdril.data.spec import DataSpec
+from hdril.errors import HdrilError
 from hdril.models.planner import DONE
 
 SOURCES = ("demonstration", "tracked")  # what the planner reads at each boundary
@@ -154,10 +155,16 @@ def planner_states(
     from hdril.control.parallel import execute_many
     from hdril.eval.evaluate import EvaluationRequest, project
     from hdril.models.loading import load_checkpoint
+    from hdril.models.planner import Planner
 
+    model = load_checkpoint(planner).eval()
+    if not isinstance(model, Planner):
+        raise HdrilError(f"{planner}: a {type(model).__name__} checkpoint, not a planner's")
     # ``project`` only reads, so the request's ``out`` is never written
     replay = project(EvaluationRequest(test, out=test.parent / "unused", max_starts=limit))
-    model = load_checkpoint(planner).eval()
+    why = model.spec.compatible_with(replay.meta)
+    if why:
+        raise HdrilError(f"{test}: does not match the planner's data: {why}")
     executed = execute_many(replay.meta, replay.jobs(), workers=workers)
     return PlannerStates(
         starts=replay.num_starts,
