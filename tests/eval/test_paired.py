@@ -127,7 +127,11 @@ def test_evaluations_of_other_starts_or_pushes_are_refused(tmp_path: Path) -> No
     regenerated = load_run(_eval(tmp_path, "d2", [True, False, False], test_digest="99990000"))
     with pytest.raises(HdrilError, match=r"demonstrations differ .*0123abcd against 99990000"):
         pair_runs(same_data, regenerated)
-    assert pair_runs(same_data, a).only_b == 0  # a record without a digest (older) still pairs
+    again = load_run(_eval(tmp_path, "d3", [True, False, True], test_digest="0123abcd"))
+    assert pair_runs(same_data, again).only_a == 1
+    assert pair_runs(a, a).both == 2  # two older records pair as before
+    with pytest.raises(HdrilError, match=r"a records no test digest .* evaluate it again"):
+        pair_runs(same_data, a)  # an older record beside a newer one: unverifiable
     with pytest.raises(HdrilError, match="no re-planned outcome for 3 of its starts"):
         pair_runs(a, a, "replanned")
 

@@ -257,6 +257,12 @@ def _check_paired(a: EvalRun, b: EvalRun, starts_a: set[int], starts_b: set[int]
             f"the held-out demonstrations differ (test digest {a.test_digest} against "
             f"{b.test_digest}): the same path holds other data, e.g. regenerated elsewhere"
         )
+    elif bool(a.test_digest) != bool(b.test_digest):
+        older = a if not a.test_digest else b
+        problems.append(
+            f"{older.path} records no test digest (written before evaluations did), so whether "
+            "both read the same demonstrations cannot be checked; evaluate it again to pair them"
+        )
     if a.push_seed != b.push_seed:
         problems.append(f"push seed {a.push_seed} against {b.push_seed}")
     if starts_a != starts_b:
