@@ -354,11 +354,14 @@ def test_fits_whose_evaluations_are_recorded_are_not_repeated(tmp_path: Path) ->
     assert not run.needed("planner", 1) and run.needed("resint_multi", 1)
 
 
-def _two_seed_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Reproduction:
-    """Training seeds 0 and 1 of ResInt Multi (and the planner) with Ridge; no data made."""
+def _two_seed_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, variant: str = "resint_multi"
+) -> Reproduction:
+    """Training seeds 0 and 1 of ``variant`` (ResInt Multi: and the planner) with Ridge; no
+    data made."""
     request = ReproduceRequest(
         "table_lift", "small", tmp_path, conf_dir=CONF, seeds=(0, 1),
-        variants=("resint_multi",), baselines=("ridge",),
+        variants=(variant,), baselines=("ridge",),
     )  # fmt: skip
     run = Reproduction(request, say=lambda _: None)
     monkeypatch.setattr(run, "generate", lambda: None)
@@ -418,12 +421,7 @@ def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeyp
 def test_a_comparison_without_hdr_il(tmp_path: Path, monkeypatch) -> None:
     """--variants without resint_multi: comparison.md has the variants and baselines, no
     HDR-IL row, no pairing with it, and no planner among the fits."""
-    request = ReproduceRequest(
-        "table_lift", "small", tmp_path, conf_dir=CONF, seeds=(0, 1),
-        variants=("gru_gru_multi",), baselines=("ridge",),
-    )  # fmt: skip
-    run = Reproduction(request, say=lambda _: None)
-    monkeypatch.setattr(run, "generate", lambda: None)
+    run = _two_seed_run(tmp_path, monkeypatch, "gru_gru_multi")
     _write_evaluations(run, tmp_path)
     run.run()
     summary = json.loads((tmp_path / "comparison.json").read_text())
