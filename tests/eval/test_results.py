@@ -340,3 +340,13 @@ def test_a_malformed_order_is_named(tmp_path: Path) -> None:
     _edit(d, rollouts=[{"index": 0, "success": True, "replanned_sequence": ["grasp", 3]}])
     with pytest.raises(HdrilError, match=r"'replanned_sequence' must be a list of primitive"):
         load_run(d)
+
+
+def test_the_test_digest_is_read_back_and_a_malformed_one_is_named(tmp_path: Path) -> None:
+    d = fabricate_eval_dir(tmp_path, "x", label="X", variant="gru_gru", projections=False)
+    assert load_run(d).test_digest is None  # an older record
+    _edit(d, test_digest="f64f5830a6071d6a")
+    assert load_run(d).test_digest == "f64f5830a6071d6a"
+    _edit(d, test_digest=12)
+    with pytest.raises(HdrilError, match="'test_digest' must be null or a non-empty string"):
+        load_run(d)
