@@ -66,6 +66,16 @@ def _paired(*extra: str, b: str = "b", corrupt: bool = False) -> Callable[[Path,
     return build
 
 
+def _states(planner: str, *extra: str) -> Callable[[Path, Path], list[str]]:
+    """``hdril planner-states <test data> PLANNER EXTRA`` (``{d}``: the data file, ``{t}``:
+    the test's folder)."""
+
+    def build(data: Path, tmp: Path) -> list[str]:
+        return ["planner-states", str(data), planner.format(d=data, t=tmp), *extra]
+
+    return build
+
+
 def _repro(*extra: str) -> Callable[[Path, Path], list[str]]:
     def build(_: Path, tmp: Path) -> list[str]:
         out = [] if "--out" in extra else ["--out", str(tmp / "rp")]
@@ -270,6 +280,12 @@ CASES: list[Case] = [
     ("paired", _paired("--json", "{t}/taken.json"), "is a directory"),
     ("paired", _paired("--json", "out.txt"), "expected one of .json"),
     ("paired", _paired("--json", "/proc/p.json"), "/proc"),
+    ("planner-states", _states("{t}/p.ckpt"), "no such checkpoint file"),
+    ("planner-states", _states("{d}"), "not a readable checkpoint"),
+    ("planner-states", _states("{t}", "--limit", "0"), "--limit must be >= 1 start, got 0"),
+    ("planner-states", _states("{t}", "--workers", "0"), "--workers must be >= 1, got 0"),
+    ("planner-states", _states("{t}", "--json", "/proc/p.json"), "/proc"),
+    ("planner-states", _states("", "--json", "x.json"), "empty path"),
     ("evaluate", _eval("--samples", "0"), "--samples must be between"),
     ("evaluate", _eval("--workers", "0"), "--workers must be between"),
     ("evaluate", _eval("--gifs", "-1"), "--gifs must be between"),
