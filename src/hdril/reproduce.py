@@ -140,6 +140,11 @@ SCALES = {
 }
 
 
+def _step_counts(steps: int | tuple[int, ...]) -> tuple[int, ...]:
+    """A ``--steps`` value as its counts: one for every seed, or one per seed."""
+    return steps if isinstance(steps, tuple) else (steps,)
+
+
 @dataclass
 class ReproduceRequest:
     task: str
@@ -198,8 +203,7 @@ class ReproduceRequest:
         for name, budget in sorted(self.budgets.items()):
             args += ["--budget", f"{name}={budget}"]
         for name, steps in sorted(self.steps.items()):
-            counts = steps if isinstance(steps, tuple) else (steps,)
-            args += ["--steps", f"{name}={','.join(str(n) for n in counts)}"]
+            args += ["--steps", f"{name}={','.join(str(n) for n in _step_counts(steps))}"]
         if self.seeds is not None:
             args += ["--seeds", *(str(s) for s in self.seeds)]
         if self.baselines is not None:
@@ -255,7 +259,7 @@ class ReproduceRequest:
                     f"--steps {name}=...: no such model; one of {PLANNER}, "
                     f"{', '.join(learned_names())}"
                 )
-            counts = steps if isinstance(steps, tuple) else (steps,)
+            counts = _step_counts(steps)
             shown = ",".join(str(n) for n in counts)
             if not counts or not all(1 <= n <= 10**9 for n in counts):
                 raise HdrilError(f"--steps {name}={shown}: expected positive step counts")

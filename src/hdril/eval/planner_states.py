@@ -30,7 +30,7 @@ from torch import Tensor
 
 from hdril.data.spec import DataSpec
 from hdril.errors import HdrilError
-from hdril.models.planner import DONE
+from hdril.models.planner import DONE, boundary_labels, boundary_ticks
 
 SOURCES = ("demonstration", "tracked")  # what the planner reads at each boundary
 
@@ -132,11 +132,12 @@ def tally(
     found: dict[str, Boundary] = {}
     for demo, sequence, reached in zip(demos, sequences, tracked, strict=True):
         order = spec.primitive_sequences[int(sequence)]
-        ends = [spec.observed] + [end for _, _, end in spec.sequence_bounds(int(sequence))]
+        # the first boundary reads the observed start states (the planner's own convention)
+        ends = [max(tick, spec.observed) for tick in boundary_ticks(spec, int(sequence))]
+        labels = boundary_labels(spec, int(sequence))
         states: Mapping[str, np.ndarray] = {"demonstration": demo, "tracked": reached}
-        for position, end in enumerate(ends):
-            expected = names[order[position]] if position < len(order) else DONE
-            boundary = Boundary(position + 1, expected)
+        for position, (end, label) in enumerate(zip(ends, labels, strict=True)):
+            boundary = Boundary(position + 1, names[label])
             boundary = found.setdefault(boundary.label, boundary)
             boundary.decisions += 1
             for source, trajectory in states.items():
