@@ -323,6 +323,8 @@ CASES: list[Case] = [
     ("reproduce", _repro("--tune-budget", "00:00:01:00"), "need --tune"),
     ("reproduce", _repro("--variants", "transformer"), "invalid choice: 'transformer'"),
     ("reproduce", lambda d, t: _repro("--conf-dir", str(t / "none"))(d, t), "--conf-dir"),
+    ("reproduce", _repro("--compare-only"), "--compare-only: no evaluation of this request"),
+    ("reproduce", _repro("--compare-only", "--tune", "2"), "it excludes --tune"),
     # training (LightningCLI)
     ("fit", _fit("fit", "--trainer.max_epochs", "nan"), "trainer.max_epochs"),
     ("fit", _fit("fit", "--seed_everything", "-1"), "--seed_everything must be between"),

@@ -158,7 +158,13 @@ def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatc
     )  # fmt: skip
     bare = ReproduceRequest("table_lift", "small", tmp_path / "o", baselines=())
     pushed = ReproduceRequest(
-        "table_lift_wide", "small", tmp_path / "w", pushes=3, progress_planner=True, executions=4
+        "table_lift_wide",
+        "small",
+        tmp_path / "w",
+        pushes=3,
+        progress_planner=True,
+        executions=4,
+        compare_only=True,
     )
     seen: list[ReproduceRequest] = []
     monkeypatch.setattr(reproduce.Reproduction, "run", lambda self: seen.append(self.request))
@@ -431,6 +437,50 @@ def test_a_comparison_without_hdr_il(tmp_path: Path, monkeypatch) -> None:
     assert "HDR-IL" not in table and "| gru_gru_multi (seed 1) |" in table
     fits = table.split("## Fits")[1].split("\n## ")[0]
     assert "| gru_gru_multi | 1 | — | — |" in fits and "planner" not in fits
+
+
+def test_compare_only_runs_nothing_and_names_what_is_missing(tmp_path: Path, monkeypatch) -> None:
+    """--compare-only: the comparison of what is recorded (seed 1 of ResInt Multi and HDR-IL
+    missing), without generating, fitting or evaluating, and the commands that would make the
+    missing evaluations, the fits they read among them."""
+    run = _two_seed_run(tmp_path, monkeypatch)
+    run.request = dataclasses.replace(run.request, compare_only=True)
+    _write_evaluations(run, tmp_path)
+    for name in ("hdr_il-seed1", "resint_multi-seed1"):
+        shutil.rmtree(tmp_path / "eval" / name)
+    kept = run_dirs.checkpoint(run.run_dir("planner", 1))  # seed 1's planner is trained
+    kept.parent.mkdir(parents=True)
+    kept.write_bytes(b"")
+
+    def never(*_: object, **__: object) -> None:
+        raise AssertionError("--compare-only ran a step")
+
+    for step in ("generate", "tune", "_fit", "_evaluate_unit", "train_and_evaluate"):
+        monkeypatch.setattr(run, step, never)
+    run.run()
+    summary = json.loads((tmp_path / "comparison.json").read_text())
+    rows = {r["row"]: r for r in summary["over_seeds"]}
+    assert rows["hdr_il"]["seeds"] == [0] and rows["resint_multi"]["seeds"] == [0]
+    assert rows["hdr_il"]["errors_cm"]["grasp"]["per_seed"] == [1.0]
+    assert summary["not_recorded"] == ["hdr_il-seed1", "resint_multi-seed1"]
+    assert [Path(d).name for d in summary["evaluations"]] == [
+        "expert", "hdr_il-seed0", "resint_multi-seed0", "ridge"
+    ]  # fmt: skip
+    assert summary["commands"] == [
+        "hdril evaluate expert", "hdril evaluate hdr_il-seed0",
+        "hdril evaluate resint_multi-seed0", "hdril evaluate ridge",
+    ]  # fmt: skip
+    assert "--compare-only" in summary["command"]
+    table = (tmp_path / "comparison.md").read_text()
+    assert "(seed 1)" not in table.split("## Not recorded")[0]
+    missing = table.split("## Not recorded")[1].split("\n## ")[0]
+    assert "`hdr_il-seed1`, `resint_multi-seed1`" in missing
+    commands = [line for line in missing.splitlines() if line.startswith("hdril ")]
+    # the seed-1 dynamics model must be trained; its planner is, so only its evaluation is left
+    assert [c.split()[:2] for c in commands] == [["hdril", "fit"]] + [["hdril", "evaluate"]] * 2
+    assert "resint_multi.yaml" in commands[0] and "--seed_everything 1" in commands[0]
+    assert str(tmp_path / "eval" / "hdr_il-seed1") in commands[1]
+    assert not (tmp_path / "data").exists() and not (tmp_path / "logs").exists()
 
 
 def test_every_row_is_paired_with_hdr_il_start_by_start(tmp_path: Path, monkeypatch) -> None:

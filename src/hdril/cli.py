@@ -417,6 +417,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         recipes=Path(args.recipes) if args.recipes else None,
         progress_planner=args.progress_planner,
         executions=args.executions,
+        compare_only=args.compare_only,
         budgets=budgets,
         steps=steps,
         seeds=tuple(args.seeds) if args.seeds is not None else None,
@@ -846,6 +847,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="K",
         help="execute every start K times in every evaluation, the others jittered by a "
         "micrometre (hdril evaluate --executions): each row's mean success fraction (default 1)",
+    )
+    rp.add_argument(
+        "--compare-only",
+        action="store_true",
+        help="run no generation, fit or evaluation: write the comparison from the evaluations "
+        "already recorded under OUT/eval (e.g. units run on other machines), naming those "
+        "missing and the commands that make them",
     )
     rp.set_defaults(func=cmd_reproduce)
     return parser

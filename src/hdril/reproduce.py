@@ -26,6 +26,8 @@ Fits and evaluations share the ``--jobs`` slots: an evaluation starts once the f
 have ended, so evaluations overlap a long fit instead of waiting for every fit.
 Everything is resumable: finished data files, trained runs (their ``last.ckpt``) and finished
 evaluations are kept and reused when the same command runs again.
+``--compare-only`` runs none of it: it compares the evaluations already recorded (e.g. units
+run on other machines and copied into ``eval/``) and names, with their commands, the missing ones.
 """
 
 from __future__ import annotations
@@ -173,6 +175,9 @@ class ReproduceRequest:
     recipes: Path | None = None  # another run's tuned/ folder: its recipes instead of tuning
     progress_planner: bool = False  # also a planner with progress_input, and HDR-IL's row with it
     executions: int = 1  # each start executed this many times, jittered (hdril evaluate)
+    # run nothing: compare the evaluations already recorded under ``out/eval`` (e.g. units run
+    # on other machines), naming the ones still missing
+    compare_only: bool = False
 
     @property
     def train_seeds(self) -> tuple[int, ...]:
@@ -224,6 +229,8 @@ class ReproduceRequest:
             args.append("--progress-planner")
         if self.executions != 1:
             args += ["--executions", str(self.executions)]
+        if self.compare_only:
+            args.append("--compare-only")
         return shlex.join(args)
 
     def check(self) -> None:
@@ -278,6 +285,8 @@ class ReproduceRequest:
             raise HdrilError(f"--tune must be between 1 and 10000 trials, got {self.tune}")
         if self.tune_budget is not None and not _is_duration(self.tune_budget):
             raise HdrilError(f"--tune-budget {self.tune_budget}: expected a positive DD:HH:MM:SS")
+        if self.compare_only and self.tune is not None:
+            raise HdrilError("--compare-only runs nothing; it excludes --tune")
         if self.tune is None and (self.tune_budget or self.tune_storage or self.tune_workers):
             raise HdrilError("--tune-budget, --tune-storage and --tune-workers need --tune TRIALS")
         if self.recipes is not None:
@@ -850,6 +859,60 @@ class Reproduction:
         self._done(f"evaluate {name}")
         return row, seed, results.load_run(out)
 
+    def recorded_units(
+        self,
+    ) -> tuple[list[tuple[str, tuple[str, int | None, results.EvalRun]]], list[str]]:
+        """``--compare-only``: (directory, (row, training seed, record)) of every evaluation
+        already recorded, in ``evaluation_units`` order, and the directories of those not;
+        nothing runs. Each record's own command goes into ``commands``."""
+        recorded, missing = [], []
+        for name, _, row, seed in self.evaluation_units():
+            out = self.out / "eval" / name
+            if not results.is_evaluation_dir(out):
+                missing.append(name)
+                continue
+            run = results.load_run(out)
+            recorded.append((name, (row, seed, run)))
+            command = run.raw.get("command")
+            self.commands.append(command if isinstance(command, str) else f"# {out}: no command")
+        if not recorded:
+            raise HdrilError(
+                f"--compare-only: no evaluation of this request is recorded under "
+                f"{self.out / 'eval'} (expected e.g. {self.out / 'eval' / EXPERT})"
+            )
+        for name in missing:
+            self.say(f"evaluate: {name} not recorded; left out of the comparison")
+        return recorded, missing
+
+    def missing_section(self, missing: list[str]) -> list[str]:
+        """``--compare-only``: the evaluations left out, and the commands that would make them
+        (the fits first, only those an unrecorded evaluation reads)."""
+        if not missing:
+            return []
+        wanted = set(missing)
+        units = [u for u in self.evaluation_units() if u[0] in wanted]
+        reads = {arg for _, args, _, _ in units for arg in args}
+        fits = [
+            shlex.join(["hdril", "fit", *self.fit_args(name, seed)])
+            for name, seed in self.fits()
+            if str(run_dirs.checkpoint(self.run_dir(name, seed))) in reads
+            and not run_dirs.checkpoint(self.run_dir(name, seed)).is_file()
+        ]
+        return [
+            "## Not recorded",
+            "",
+            f"{len(missing)} evaluation(s) of this request have no record under "
+            f"`{self.out / 'eval'}` and are left out of every table above: "
+            + ", ".join(f"`{name}`" for name in missing)
+            + ". The commands that make them (fits whose checkpoint is missing first):",
+            "",
+            "```bash",
+            *fits,
+            *(shlex.join(["hdril", *self._evaluate_command(u)[3:]]) for u in units),
+            "```",
+            "",
+        ]
+
     # -- comparison ---------------------------------------------------------------------------
     def paired_with_hdr_il(
         self, units: list[tuple[str, int | None, results.EvalRun]]
@@ -917,10 +980,17 @@ class Reproduction:
     # -- all ---------------------------------------------------------------------------------
     def run(self) -> Path:
         started = time.perf_counter()
-        self.out.mkdir(parents=True, exist_ok=True)
-        self.generate()
-        self.tune()
-        units = self.train_and_evaluate()
+        missing: list[str] = []
+        if self.request.compare_only:
+            recorded, missing = self.recorded_units()
+            dirs = [str(self.out / "eval" / name) for name, _ in recorded]
+            units = [unit for _, unit in recorded]
+        else:
+            self.out.mkdir(parents=True, exist_ok=True)
+            self.generate()
+            self.tune()
+            units = self.train_and_evaluate()
+            dirs = [str(self.out / "eval" / name) for name, _ in self.evaluations()]
         from hdril.eval.seeds import SeedResult, aggregate, seed_table
 
         req = self.request
@@ -933,7 +1003,6 @@ class Reproduction:
         ]
         table = results.comparison_table(runs)
         group_by = next((r.errors.group_by for r in runs if r.errors is not None), "primitive")
-        dirs = [str(self.out / "eval" / name) for name, _ in self.evaluations()]
         over_seeds = aggregate(
             [SeedResult(row, seed, run.raw, d) for (row, seed, run), d in zip(units, dirs)]
         )
@@ -945,6 +1014,7 @@ class Reproduction:
             "train_path": str(self.train_path),
             "test_path": str(self.test_path),
             "evaluations": dirs,
+            "not_recorded": missing,
             "data_seed": req.seed,
             "train_seeds": list(req.train_seeds),
             "over_seeds": over_seeds,
@@ -1009,12 +1079,14 @@ class Reproduction:
             ]
         lines += self.fits_section()
         lines += self.paired_section(units, paired)
+        lines += self.missing_section(missing)
+        ran = "# the recorded evaluations' own commands:" if req.compare_only else "# which ran:"
         lines += [
             "## Commands",
             "",
             "```bash",
             req.command_line(),
-            "# which ran:",
+            ran,
             *self.commands,
             "```",
             "",
