@@ -861,42 +861,47 @@ class Reproduction:
 
     def recorded_units(
         self,
-    ) -> tuple[list[tuple[str, tuple[str, int | None, results.EvalRun]]], list[str]]:
-        """``--compare-only``: (directory, (row, training seed, record)) of every evaluation
-        already recorded, in ``evaluation_units`` order, and the directories of those not;
-        nothing runs. Each record's own command goes into ``commands``."""
-        recorded, missing = [], []
+    ) -> tuple[list[tuple[str, int | None, results.EvalRun]], list[str], list[str]]:
+        """``--compare-only``: (row, training seed, record) of every evaluation already
+        recorded, in ``evaluation_units`` order, their directories, and the directory names of
+        those not recorded; nothing runs. Each record's own command goes into ``commands``."""
+        units, dirs, missing = [], [], []
         for name, _, row, seed in self.evaluation_units():
             out = self.out / "eval" / name
             if not results.is_evaluation_dir(out):
                 missing.append(name)
                 continue
             run = results.load_run(out)
-            recorded.append((name, (row, seed, run)))
+            units.append((row, seed, run))
+            dirs.append(str(out))
             command = run.raw.get("command")
             self.commands.append(command if isinstance(command, str) else f"# {out}: no command")
-        if not recorded:
+        if not units:
             raise HdrilError(
                 f"--compare-only: no evaluation of this request is recorded under "
                 f"{self.out / 'eval'} (expected e.g. {self.out / 'eval' / EXPERT})"
             )
         for name in missing:
             self.say(f"evaluate: {name} not recorded; left out of the comparison")
-        return recorded, missing
+        return units, dirs, missing
 
     def missing_section(self, missing: list[str]) -> list[str]:
         """``--compare-only``: the evaluations left out, and the commands that would make them
-        (the fits first, only those an unrecorded evaluation reads)."""
+        (first the fits an unrecorded evaluation reads whose checkpoint is missing)."""
         if not missing:
             return []
-        wanted = set(missing)
-        units = [u for u in self.evaluation_units() if u[0] in wanted]
-        reads = {arg for _, args, _, _ in units for arg in args}
+        pending = self.pending_checkpoints()
         fits = [
             shlex.join(["hdril", "fit", *self.fit_args(name, seed)])
             for name, seed in self.fits()
-            if str(run_dirs.checkpoint(self.run_dir(name, seed))) in reads
+            if self.needed(name, seed, pending)
             and not run_dirs.checkpoint(self.run_dir(name, seed)).is_file()
+        ]
+        wanted = set(missing)
+        evaluations = [
+            shlex.join(["hdril", *self._evaluate_command(u)[3:]])
+            for u in self.evaluation_units()
+            if u[0] in wanted
         ]
         return [
             "## Not recorded",
@@ -908,7 +913,7 @@ class Reproduction:
             "",
             "```bash",
             *fits,
-            *(shlex.join(["hdril", *self._evaluate_command(u)[3:]]) for u in units),
+            *evaluations,
             "```",
             "",
         ]
@@ -982,9 +987,7 @@ class Reproduction:
         started = time.perf_counter()
         missing: list[str] = []
         if self.request.compare_only:
-            recorded, missing = self.recorded_units()
-            dirs = [str(self.out / "eval" / name) for name, _ in recorded]
-            units = [unit for _, unit in recorded]
+            units, dirs, missing = self.recorded_units()
         else:
             self.out.mkdir(parents=True, exist_ok=True)
             self.generate()
