@@ -15,7 +15,7 @@ import yaml
 from hdril import run_dirs
 from hdril.cli import main as hdril
 from hdril.errors import HdrilError
-from hdril.models.catalog import BASELINE_ROWS, TABLE_2
+from hdril.models.catalog import BASELINE_ROWS, CATALOG, TABLE_2
 from hdril.reproduce import ReproduceRequest, Reproduction, available_baselines, available_variants
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -700,6 +700,46 @@ def test_demo_scale_gives_the_single_family_its_own_overlay(tmp_path: Path) -> N
     assert str(CONF / "scale/demo.yaml") not in run.fit_args("planner")
     overlay = yaml.safe_load((CONF / "scale/demo_single.yaml").read_text())
     assert overlay == {"model": {"init_args": {"decoder_input": "gru_output"}}}
+
+
+def test_every_single_model_trains_under_the_single_familys_overlay_and_recipe(
+    tmp_path: Path, table_lift_train: Path, table_lift_test: Path
+) -> None:
+    """The single family's recipe and demo overlay choose the GRU decoder's input; ODE, which
+    has no recurrent decoder, trains with the rest of them (its pinned fc_output after both)
+    instead of refusing the option."""
+    from hdril.training import main as lightning
+
+    data = tmp_path / "data" / "table_lift"
+    data.mkdir(parents=True)
+    (data / "train.h5").symlink_to(table_lift_train)
+    (data / "test.h5").symlink_to(table_lift_test)
+    recipes = tmp_path / "recipes"
+    recipes.mkdir()
+    for family in ("multi", "planner"):
+        (recipes / f"{family}.yaml").write_text("{}\n")
+    (recipes / "single.yaml").write_text("model:\n  init_args:\n    decoder_input: gru_output\n")
+    tiny = (
+        "--model.init_args.hidden_size=8", "--model.init_args.encoder_fc_layers=1",
+        "--model.init_args.decoder_fc_layers=1", "--trainer.fast_dev_run=true",
+        "--trainer.logger=false", "--data.batch_size=4",
+    )  # fmt: skip
+    request = ReproduceRequest(
+        "table_lift", "demo", tmp_path / "out", conf_dir=CONF, data_dir=tmp_path / "data",
+        recipes=recipes, extra_fit_args=tiny,
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    run.tune()  # copies the recipes into out/tuned
+    singles = [e.name for e in CATALOG if e.family == "single"]
+    assert "ode" in singles
+    for name in singles:
+        args = run.fit_args(name)
+        pinned = "--model.init_args.decoder_input"
+        assert (pinned in args) == (name == "ode")
+        if name == "ode":  # after the recipe's -c, before the user's own arguments
+            recipe = args.index(str(run.tuned_config("single")))
+            assert recipe < args.index(pinned) < args.index(tiny[0])
+        assert lightning(["fit", *args]) == 0, name
 
 
 def test_tuning_trials_get_the_overlays_of_their_familys_fits(

@@ -649,6 +649,10 @@ class Reproduction:
             args += self.overlay_args(family)
             if req.tune is not None or req.recipes is not None:
                 args += ["-c", str(self.tuned_config(family))]
+            row = entry(model)
+            assert row is not None, model
+            for key, value in row.pinned:  # after the overlays and the recipe, which they override
+                args += [f"--{key}", value]
             # a retrained model gets its model's budget: the two differ in their options only
             budget = (
                 req.budgets.get(model) or self.scale.budgets.get(model) or self.scale.default_budget

@@ -19,7 +19,9 @@ FAMILIES: tuple[str, ...] = get_args(Family)
 class Entry:
     """One row: ``class_path`` is what configs and checkpoints name (None for rows that are
     not one trained model); ``paper`` marks the rows of the paper's Table 2, ``made_of`` the
-    models a combined row evaluates together."""
+    models a combined row evaluates together. ``pinned``: options its family's recipe or scale
+    overlay may set that this row's class does not take (config key, the value it trains with),
+    so one family recipe serves every row of the family."""
 
     name: str
     label: str
@@ -27,6 +29,7 @@ class Entry:
     class_path: str | None = None
     paper: bool = False
     made_of: tuple[str, ...] = ()
+    pinned: tuple[tuple[str, str], ...] = ()
 
     @property
     def trainable(self) -> bool:
@@ -48,7 +51,14 @@ CATALOG: tuple[Entry, ...] = (
     Entry("int_multi", "Int Multi", "multi", f"{_V}.IntMulti", paper=True),
     Entry("resint_multi", "ResInt Multi", "multi", f"{_V}.ResIntMulti", paper=True),
     Entry("hdr_il", "HDR-IL", "combined", paper=True, made_of=("resint_multi", "planner")),
-    Entry("ode", "ODE", "single", f"{_V}.ODE"),
+    # no recurrent decoder input to choose (the single family's recipe picks gru_output)
+    Entry(
+        "ode",
+        "ODE",
+        "single",
+        f"{_V}.ODE",
+        pinned=(("model.init_args.decoder_input", "fc_output"),),
+    ),
     Entry("planner", "planner", "planner", "hdril.models.planner.Planner"),
     # The closed-form baselines every comparison carries (hdril.models.baselines).
     Entry("average", "Average", "baseline", f"{_B}.AverageTrajectory"),
