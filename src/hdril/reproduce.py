@@ -59,6 +59,7 @@ from hdril.models.catalog import (
     entry,
     label,
     learned_names,
+    pinned,
 )
 from hdril.resources import conf_dir as find_conf_dir
 from hdril.resources import resolve_shipped
@@ -649,9 +650,7 @@ class Reproduction:
             args += self.overlay_args(family)
             if req.tune is not None or req.recipes is not None:
                 args += ["-c", str(self.tuned_config(family))]
-            row = entry(model)
-            assert row is not None, model
-            for key, value in row.pinned:  # after the overlays and the recipe, which they override
+            for key, value in pinned(model):  # after the overlays and the recipe they override
                 args += [f"--{key}", value]
             # a retrained model gets its model's budget: the two differ in their options only
             budget = (

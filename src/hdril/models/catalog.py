@@ -111,6 +111,13 @@ def label(name: str) -> str:
     return found.label if found is not None else name
 
 
+def pinned(name: str) -> tuple[tuple[str, str], ...]:
+    """The options ``name``'s fits hold whatever its family's recipe says; none for a name
+    outside the catalogue (a user's own variant)."""
+    found = _BY_NAME.get(name)
+    return found.pinned if found is not None else ()
+
+
 def is_reference(name: str) -> bool:
     """The scripted expert and anything like it: shown for reference, never "best"."""
     found = _BY_NAME.get(name)
