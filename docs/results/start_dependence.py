@@ -1,0 +1,59 @@
+"""Whether single models' predictions still depend on the start (``hdril.eval.start_dependence``).
+
+    python docs/results/start_dependence.py TEST.h5 NAME=CKPT [NAME=CKPT ...] [--out STEM]
+
+Prints one markdown row per checkpoint (its numbers are described in the module's docstring) and,
+with ``--out``, writes ``STEM.md`` and ``STEM.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from hdril.errors import HdrilError
+from hdril.eval.start_dependence import start_dependence
+
+
+def markdown(test: Path, rows: dict[str, dict[str, float]]) -> str:
+    columns = list(dict.fromkeys(c for values in rows.values() for c in values))
+    lines = [
+        f"Start dependence of each checkpoint's prediction on `{test}` "
+        "(`docs/results/start_dependence.py`, `hdril.eval.start_dependence`).",
+        "",
+        "| row | " + " | ".join(columns) + " |",
+        "|---" * (len(columns) + 1) + "|",
+    ]
+    for name, values in rows.items():
+        cells = " | ".join(f"{values[c]:.3f}" if c in values else "—" for c in columns)
+        lines.append(f"| {name} | {cells} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("test", type=Path)
+    parser.add_argument("checkpoints", nargs="+", metavar="NAME=CKPT")
+    parser.add_argument("--out", type=Path, help="write STEM.md and STEM.json")
+    args = parser.parse_args()
+    rows: dict[str, dict[str, float]] = {}
+    for item in args.checkpoints:
+        name, sep, path = item.partition("=")
+        if not sep:
+            raise SystemExit(f"{item!r}: expected NAME=CKPT")
+        try:
+            rows[name] = start_dependence(args.test, Path(path))
+        except HdrilError as exc:
+            raise SystemExit(f"error: {exc}") from None
+    text = markdown(args.test, rows)
+    print(text, end="")
+    if args.out:
+        args.out.with_suffix(".md").write_text(text)
+        paths = {n: p for n, _, p in (a.partition("=") for a in args.checkpoints)}
+        record = {"test": str(args.test), "checkpoints": paths, "rows": rows}
+        args.out.with_suffix(".json").write_text(json.dumps(record, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
