@@ -74,7 +74,7 @@ def test_mismatched_shapes_are_named() -> None:
 
 
 def test_a_trained_single_model_is_measured_and_a_multi_model_refused(
-    table_lift_train: Path, table_lift_test: Path, tmp_path: Path
+    table_lift_train: Path, table_lift_test: Path, synthetic_peg: Path, tmp_path: Path
 ) -> None:
     single = fit_tiny("gru_gru", table_lift_train, table_lift_test, tmp_path, "table_lift", 1)
     out = start_dependence(table_lift_test, single)
@@ -87,6 +87,8 @@ def test_a_trained_single_model_is_measured_and_a_multi_model_refused(
     assert min(out["latent_snr"], out["latent_std"], out["decoder_spread"]) >= 0.0
     assert start_dependence(table_lift_test, single) == out  # deterministic
     assert start_dependence(table_lift_test, single, seed=1) != out  # the decoder's latents
+    with pytest.raises(HdrilError, match=r"130 ticks x 28 features, but .* 70 x 21"):
+        start_dependence(synthetic_peg, single)
 
     multi = fit_tiny("gru_gru_multi", table_lift_train, table_lift_test, tmp_path, "table_lift", 1)
     with pytest.raises(HdrilError, match=r"not a single dynamics model"):
