@@ -9,6 +9,7 @@ import pytest
 
 from hdril.errors import HdrilError
 from hdril.eval.start_dependence import spread, start_dependence, variation_explained
+from hdril.training import main as lightning
 from tests.conftest import fit_tiny
 
 NAMES = ("reach", "carry")
@@ -89,6 +90,15 @@ def test_a_trained_single_model_is_measured_and_a_multi_model_refused(
     assert start_dependence(table_lift_test, single, seed=1) != out  # the decoder's latents
     with pytest.raises(HdrilError, match=r"130 ticks x 28 features, but .* 70 x 21"):
         start_dependence(synthetic_peg, single)
+
+    conf = Path(__file__).resolve().parents[2] / "conf/table_lift/ridge.yaml"
+    assert lightning(["fit", "-c", str(conf), "--run_root", str(tmp_path / "b"),
+                      "--data.train_path", str(table_lift_train),
+                      "--data.test_path", str(table_lift_test)]) == 0  # fmt: skip
+    ridge = tmp_path / "b" / "table_lift" / "ridge" / "seed0" / "checkpoints" / "best.ckpt"
+    baseline = start_dependence(table_lift_test, ridge)
+    assert set(baseline) == {f"{kind}/{p}" for kind in ("r2", "spread") for p in primitives}
+    assert all(np.isfinite(v) and v <= 1.0 for k, v in baseline.items() if k.startswith("r2/"))
 
     multi = fit_tiny("gru_gru_multi", table_lift_train, table_lift_test, tmp_path, "table_lift", 1)
     with pytest.raises(HdrilError, match=r"not a single dynamics model"):

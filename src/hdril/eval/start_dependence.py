@@ -18,7 +18,9 @@ held-out demos of a test file, separate the two:
   its outputs over all predicted ticks: whether it can still turn different latents into
   different trajectories.
 
-Predictions use the latent's mean, not the samples ``hdril evaluate`` draws.
+Predictions use the latent's mean, not the samples ``hdril evaluate`` draws. The closed-form
+whole-demo baselines (average trajectory, nearest demo, ridge) get the first two, so that a
+model's numbers can be read against theirs; they have no latent.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import torch
 from hdril.data.reader import open_dataset
 from hdril.errors import HdrilError
 from hdril.models.loading import load_checkpoint
+from hdril.models.net import DynamicsNet
 
 
 def variation_explained(
@@ -66,13 +69,14 @@ def spread(pred: np.ndarray, target: np.ndarray) -> float:
 
 
 def start_dependence(test: str | Path, checkpoint: str | Path, seed: int = 0) -> dict[str, float]:
-    """Every number of the module docstring for one single-model checkpoint on ``test``;
-    ``seed`` draws the decoder's latents."""
+    """Every number of the module docstring for one single-model or whole-demo baseline
+    checkpoint on ``test`` (a baseline has no latent numbers); ``seed`` draws the decoder's
+    latents."""
     model = load_checkpoint(checkpoint).eval()
     if getattr(model, "per_primitive", True) or not hasattr(model, "nets"):
         raise HdrilError(
-            f"{checkpoint}: not a single dynamics model (a per-primitive model, planner or "
-            "baseline); start dependence is measured on one encoder-decoder network"
+            f"{checkpoint}: not a single dynamics model or whole-demo baseline (a per-primitive "
+            "model or a planner); start dependence is measured on one whole-demo predictor"
         )
     demos = open_dataset(test).load(("states", "primitive"))
     spec = model.spec
@@ -85,6 +89,12 @@ def start_dependence(test: str | Path, checkpoint: str | Path, seed: int = 0) ->
     k = spec.observed
     steps = spec.num_ticks - k
     net = model.nets[0]
+    positions = model.position_indices
+    target = demos.states[:, k:][..., positions]
+    primitive = demos.primitive[:, k:]
+    if not isinstance(net, DynamicsNet):  # a closed-form baseline: no latent to inspect
+        pred = model.rollout(states[:, :k]).numpy()[..., positions]
+        return variation_explained(pred, target, primitive, spec.primitive_names)
     with torch.no_grad():
         out = model.run_net(
             net, model.normalize(states[:, :k]), None, steps, teacher_forcing=False, sample=False
@@ -95,11 +105,7 @@ def start_dependence(test: str | Path, checkpoint: str | Path, seed: int = 0) ->
         if net.output == "delta":  # offsets from each start's last observed state
             free = free + model.normalize(states[:, k - 1 : k])
         free = model.denormalize(free).numpy()
-    positions = model.position_indices
-    target = demos.states[:, k:][..., positions]
-    result = variation_explained(
-        pred[..., positions], target, demos.primitive[:, k:], spec.primitive_names
-    )
+    result = variation_explained(pred[..., positions], target, primitive, spec.primitive_names)
     mean, std = out.mean.float().numpy(), out.std.float().numpy()
     result["latent_snr"] = float(mean.std(axis=0).mean() / std.mean())
     result["latent_std"] = float(std.mean())
