@@ -1,9 +1,10 @@
-"""Whether single models' predictions still depend on the start (``hdril.eval.start_dependence``).
+"""Whether whole-demo predictions still depend on the start (``hdril.eval.start_dependence``).
 
     python docs/results/start_dependence.py TEST.h5 NAME=CKPT [NAME=CKPT ...] [--out STEM]
 
-Prints one markdown row per checkpoint (its numbers are described in the module's docstring) and,
-with ``--out``, writes ``STEM.md`` and ``STEM.json``.
+Prints one markdown row per checkpoint, a single model or a whole-demo baseline (its numbers
+are described in the module's docstring) and, with ``--out``, writes ``STEM.md`` and
+``STEM.json``.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ import pytest
 from hdril.errors import HdrilError
 from hdril.eval.start_dependence import spread, start_dependence, variation_explained
 from hdril.training import main as lightning
-from tests.conftest import fit_tiny
+from tests.conftest import fit_tiny, make_dataset
 
 NAMES = ("reach", "carry")
 
@@ -90,6 +90,9 @@ def test_a_trained_single_model_is_measured_and_a_multi_model_refused(
     assert start_dependence(table_lift_test, single, seed=1) != out  # the decoder's latents
     with pytest.raises(HdrilError, match=r"130 ticks x 28 features, but .* 70 x 21"):
         start_dependence(synthetic_peg, single)
+    one = make_dataset(tmp_path / "one.h5", "table_lift", "test", 1)
+    with pytest.raises(HdrilError, match=r"1 demo\(s\); variation between starts needs two"):
+        start_dependence(one, single)
 
     conf = Path(__file__).resolve().parents[2] / "conf/table_lift/ridge.yaml"
     assert lightning(["fit", "-c", str(conf), "--run_root", str(tmp_path / "b"),

@@ -80,6 +80,10 @@ def start_dependence(test: str | Path, checkpoint: str | Path, seed: int = 0) ->
         )
     demos = open_dataset(test).load(("states", "primitive"))
     spec = model.spec
+    if len(demos) < 2:
+        raise HdrilError(
+            f"{test}: {len(demos)} demo(s); variation between starts needs two or more"
+        )
     if demos.states.shape[1:] != (spec.num_ticks, spec.num_features):
         raise HdrilError(
             f"{test}: demos of {demos.states.shape[1]} ticks x {demos.states.shape[2]} "
