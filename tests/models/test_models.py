@@ -212,7 +212,14 @@ def test_ode_adaptive_solver_and_reload(table_lift_train: Path, tmp_path: Path) 
         ({"fc_init": "xavier"}, "fc_init must be one of"),
         ({"lr_schedule": "linear"}, "lr_schedule must be constant, plateau or cosine"),
         ({"lr_factor": 1.5}, "lr_factor must be in"),
-        ({"latent_init_std": 0.0}, "latent_init_std must be positive"),
+        ({"latent_init_std": 0.0}, r"latent_init_std must lie in \(0.04979, 20.09\).* got 0.0"),
+        ({"latent_init_std": 0.03}, r"latent_init_std must lie in \(0.04979, 20.09\)"),
+        ({"latent_init_std": 25.0}, r"latent_init_std must lie in \(0.04979, 20.09\)"),
+        (
+            {"latent_init_std": 0.01, "logvar_bound": 8.0},
+            r"latent_init_std must lie in \(0.01832, 54.6\), the spreads logvar_bound 8 allows",
+        ),
+        ({"latent_init_std": 0.0, "log_variance_as_std": True}, r"must lie in \(0, 20.09\)"),
         ({"output": "relative"}, "output must be 'absolute' or 'delta'"),
     ],
 )

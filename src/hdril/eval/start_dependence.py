@@ -33,6 +33,7 @@ import torch
 
 from hdril.data.reader import open_dataset
 from hdril.errors import HdrilError
+from hdril.eval.latent_trace import latent_signal
 from hdril.models.loading import load_checkpoint
 from hdril.models.net import DynamicsNet
 
@@ -110,8 +111,8 @@ def start_dependence(test: str | Path, checkpoint: str | Path, seed: int = 0) ->
             free = free + model.normalize(states[:, k - 1 : k])
         free = model.denormalize(free).numpy()
     result = variation_explained(pred[..., positions], target, primitive, spec.primitive_names)
-    mean, std = out.mean.float().numpy(), out.std.float().numpy()
-    result["latent_snr"] = float(mean.std(axis=0).mean() / std.mean())
-    result["latent_std"] = float(std.mean())
+    signal = latent_signal(out.mean.float(), out.std.float())
+    result["latent_snr"] = signal.snr
+    result["latent_std"] = signal.std
     result["decoder_spread"] = spread(free[..., positions], target)
     return result

@@ -94,7 +94,8 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
         latent_init_std: start the latent's spread near this value (the spread half of the
             encoder's last layer starts with this bias and small weights). None: PyTorch's
             default initialisation, a spread near 1, so the decoder first sees mostly noise and
-            learns the average trajectory before it learns to use the start state.
+            learns the average trajectory before it learns to use the start state. It must lie
+            within the spreads ``logvar_bound`` allows, e^(±logvar_bound / 2).
         lr_schedule: ``constant`` (paper); ``plateau`` multiplies both learning rates by
             ``lr_factor`` when ``val/err_cm/all`` has not improved for ``lr_patience`` epochs
             (works with a time budget); ``cosine`` decays them to ``lr_min`` over
@@ -191,9 +192,13 @@ class DynamicsModel(TrajectoryMetrics, SpecModule):
             output in allowed(Output),
             f"{name}: output must be {spoken(allowed(Output), quote=True)}, got {output!r}",
         )
+        # a log-variance bounded to +-logvar_bound allows spreads within e^(+-logvar_bound / 2)
+        lowest = 0.0 if log_variance_as_std else float(np.exp(-logvar_bound / 2))
+        highest = float(np.exp(logvar_bound / 2))
         require(
-            latent_init_std is None or 0 < latent_init_std < float(np.exp(logvar_bound / 2)),
-            f"{name}: latent_init_std must be positive and below e^(logvar_bound / 2)",
+            latent_init_std is None or lowest < latent_init_std < highest,
+            f"{name}: latent_init_std must lie in ({lowest:.4g}, {highest:.4g}), the spreads "
+            f"logvar_bound {logvar_bound:g} allows, got {latent_init_std}",
         )
         require(0 < lr_factor < 1, f"{name}: lr_factor must be in (0, 1), got {lr_factor}")
         require(lr_patience >= 0 and lr_min >= 0, f"{name}: lr_patience, lr_min must be >= 0")
