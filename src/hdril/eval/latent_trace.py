@@ -194,7 +194,7 @@ def trace_training(
         )
         loss = model.loss_of(out, window)["loss"]
         if not torch.isfinite(loss):
-            raise HdrilError(f"latent trace: the loss is {float(loss)} at step {step}")
+            raise HdrilError(f"latent trace: the loss is {float(loss.detach())} at step {step}")
         optimizer.zero_grad()
         loss.backward()
         if clip is not None:
