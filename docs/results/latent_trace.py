@@ -32,7 +32,10 @@ def pairs(items: list[str], flag: str, convert: Any) -> dict[str, Any]:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise SystemExit(f"{flag} {item!r}: expected NAME=VALUE")
-        out[key] = convert(value)
+        try:
+            out[key] = convert(value)
+        except (ValueError, yaml.YAMLError):
+            raise SystemExit(f"{flag} {item!r}: {value!r} is not a valid value") from None
     return out
 
 

@@ -182,6 +182,9 @@ def test_the_docs_script_writes_its_trace(
     monkeypatch.setattr(sys, "argv", ["t", f"a={out}", "--at", "5"])
     with pytest.raises(SystemExit, match=r"a: no probe at step\(s\) \[5\]"):
         runpy.run_path(str(ROOT / "docs/results/latent_trace_table.py"), run_name="__main__")
+    monkeypatch.setattr(sys, "argv", [*argv[:4], "--steps", "1", "--scale", "a.weight=half"])
+    with pytest.raises(SystemExit, match=r"--scale 'a.weight=half': 'half' is not a valid value"):
+        runpy.run_path(str(ROOT / "docs/results/latent_trace.py"), run_name="__main__")
     monkeypatch.setattr(sys, "argv", [*argv[:4], "--steps", "1", "--set", "kl_weight"])
     with pytest.raises(SystemExit, match=r"--set 'kl_weight': expected NAME=VALUE"):
         runpy.run_path(str(ROOT / "docs/results/latent_trace.py"), run_name="__main__")
