@@ -173,9 +173,20 @@ def test_the_docs_script_writes_its_trace(
     assert record["set"] == {"kl_weight": 0.5} and record["sample"] is False
     assert capsys.readouterr().out.count("step ") == 3
     table = tmp_path / "table.md"
-    monkeypatch.setattr(sys, "argv", ["t", f"a={out}", "--at", "0", "2", "--out", str(table)])
+    comparison = tmp_path / "comparison.json"
+    baseline = {
+        "errors_cm": {"grasp": {"mean": 17.8}, "move": {"mean": 12.1}},
+        "all_cm": {"mean": 5.4},
+    }
+    rows_of = [{"row": b, "label": b.title()} | baseline for b in ("average", "nearest", "ridge")]
+    comparison.write_text(json.dumps({"over_seeds": rows_of}))
+    monkeypatch.setattr(sys, "argv", ["t", f"a={out}", "--at", "0", "2", "--out", str(table),
+                                      "--baselines", str(comparison)])  # fmt: skip
     runpy.run_path(str(ROOT / "docs/results/latent_trace_table.py"), run_name="__main__")
-    rows = [line for line in table.read_text().splitlines() if line.startswith("| a |")]
+    text = table.read_text()
+    assert "| Ridge (closed form) | — | — | 17.80 | 12.10 | 5.40 |" in text
+    assert "Training seed of each trace (initialisation, batches, latent noise): a 0." in text
+    rows = [line for line in text.splitlines() if line.startswith("| a |")]
     assert len(rows) == 2 and "kl_weight=0.5; latent mean, no sampling | 2 |" in rows[1]
     last = record["records"][-1]
     assert f"| {last['err_cm/grasp']:.2f} | {last['err_cm/move']:.2f} |" in rows[1]
