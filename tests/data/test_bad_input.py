@@ -139,3 +139,44 @@ def test_file_in_use_by_a_writer_is_named_not_called_corrupt(tmp_path, table_lif
     if result.returncode == 0:
         pytest.skip("HDF5 file locking is disabled in this environment")
     assert_one_line_error(result, "in use by another process")
+
+
+def test_asking_again_for_a_complete_file_that_is_being_read_only_reads_it(
+    tmp_path, table_lift_test
+) -> None:
+    """Every ``hdril reproduce`` asks for its data again; one running beside another's fit or
+    evaluation must find the file complete without opening it for writing."""
+    path = copy_of(table_lift_test, tmp_path / "test.h5")
+    before = (path.read_bytes(), path.stat().st_mtime_ns)
+    args = ("generate", "--task", "table_lift", "--split", "test", "--demos", "4")
+    with h5py.File(path, "r"):
+        result = run_cli(*args, "--out", str(path), "--quiet")
+        fewer = run_cli(*args[:-1], "3", "--out", str(path), "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert "already complete (4 demos), nothing to do" in result.stdout
+    assert fewer.returncode == 0 and "already complete (4 demos)" in fewer.stdout
+    assert (path.read_bytes(), path.stat().st_mtime_ns) == before
+
+
+def test_appending_to_a_file_another_process_reads_is_refused_by_name(
+    tmp_path, table_lift_test
+) -> None:
+    path = copy_of(table_lift_test, tmp_path / "test.h5")
+    before = path.read_bytes()
+    with h5py.File(path, "r"):
+        result = run_cli(
+            "generate",
+            "--task",
+            "table_lift",
+            "--split",
+            "test",
+            "--demos",
+            "5",
+            "--out",
+            str(path),
+            "--quiet",
+        )
+    if result.returncode == 0:
+        pytest.skip("HDF5 file locking is disabled in this environment")
+    assert_one_line_error(result, str(path), "in use by another process", "appended")
+    assert path.read_bytes() == before

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from hdril.data.reader import check_header
+from hdril.data.reader import DemoDataset, check_header
 from hdril.data.schema import (
     FORMAT_VERSION,
     PAD,
@@ -269,13 +269,10 @@ def _remove_unused(path: Path) -> None:
         raise HdrilError(f"--out {path}: cannot replace it ({exc.strerror})") from None
 
 
-def _open_writer(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetWriter:
+def _check_same_request(
+    request: GenerateRequest, resolved: dict[str, Any], meta: DatasetMeta
+) -> None:
     path = request.out
-    if path.exists() and request.overwrite:
-        _remove_unused(path)
-    if not path.exists():
-        return DatasetWriter.create(path, new_meta(request, resolved))
-    meta = check_header(path)
     mismatches = [
         name
         for name, mine, theirs in (
@@ -301,6 +298,31 @@ def _open_writer(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetW
             f"{path} exists with a different {', '.join(mismatches)}; it was left untouched. "
             "Choose another --out, or pass --overwrite to replace it"
         )
+
+
+def _complete_file(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetMeta | None:
+    """The metadata of an existing file that already holds every demo asked for, else None.
+
+    It only reads: a complete file is never opened for writing, so that a dataset another process
+    is reading (HDF5 locks a writer out) can be asked for again, as every ``hdril reproduce`` does.
+    """
+    path = request.out
+    if request.overwrite or not path.exists():
+        return None
+    meta = check_header(path)
+    _check_same_request(request, resolved, meta)
+    planned = planned_indices(request.demos, request.shard)
+    present = DemoDataset(path).load(("index",)).index
+    return None if np.setdiff1d(planned, present).size else meta
+
+
+def _open_writer(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetWriter:
+    path = request.out
+    if path.exists() and request.overwrite:
+        _remove_unused(path)
+    if not path.exists():
+        return DatasetWriter.create(path, new_meta(request, resolved))
+    _check_same_request(request, resolved, check_header(path))
     writer = DatasetWriter.resume(path)
     if request.demos > writer.meta.target_demos:
         writer.set_target_demos(request.demos)
@@ -351,6 +373,19 @@ def generate(
     """
     resolved = check_request(request)
     start = time.perf_counter()
+    complete = _complete_file(request, resolved)
+    if complete is not None:
+        total = len(planned_indices(request.demos, request.shard))
+        if progress:
+            progress(total, total, complete.attempts, complete.successes)
+        return GenerateResult(
+            path=request.out,
+            written=0,
+            attempts=0,
+            successes=0,
+            seconds=time.perf_counter() - start,
+            total_demos=complete.num_demos,
+        )
     with _open_writer(request, resolved) as writer:
         planned = planned_indices(request.demos, request.shard)
         missing = np.setdiff1d(planned, writer.present_indices()).tolist()

@@ -105,7 +105,17 @@ class DatasetWriter:
         """Open an existing file for appending, dropping rows of an interrupted append."""
         path = Path(path)
         check_header(path)
-        handle = h5py.File(path, "r+")
+        try:
+            handle = h5py.File(path, "r+")
+        except OSError as exc:
+            if "unable to lock file" in str(exc).lower():
+                raise DatasetError(
+                    f"{path}: in use by another process (HDF5 file lock); it cannot be appended "
+                    "to until that process closes it"
+                ) from None
+            raise DatasetError(
+                f"{path}: cannot open it for appending ({write_error_reason(exc)})"
+            ) from None
         meta = meta_from_attrs(handle.attrs)
         if meta.format_version == 1:
             meta = _upgrade_v1(handle, meta)
