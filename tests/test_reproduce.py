@@ -223,6 +223,53 @@ def test_recipes_of_another_run_replace_tuning(tmp_path: Path) -> None:
         dataclasses.replace(request, recipes=tmp_path / "nowhere").check()
 
 
+@pytest.mark.parametrize(
+    ("cores", "processes", "omp", "threads"),
+    [
+        (4, 1, None, 4),
+        (4, 2, None, 2),
+        (2, 4, None, 1),
+        (4, 1, "1", 1),
+        (4, 2, "8", 2),
+        (4, 1, "", 4),
+        (4, 1, "two", 4),
+        (4, 1, "0", 4),
+    ],
+)
+def test_each_command_gets_its_share_of_the_cores_and_no_more_than_omp_num_threads(
+    monkeypatch: pytest.MonkeyPatch, cores: int, processes: int, omp: str | None, threads: int
+) -> None:
+    """Two reproductions side by side, each started with OMP_NUM_THREADS=1 and --jobs 1, used
+    to give their one fit every core each: four busy threads on two cores."""
+    import hdril.reproduce as R
+
+    monkeypatch.setattr(R.os, "cpu_count", lambda: cores)
+    if omp is None:
+        monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    else:
+        monkeypatch.setenv("OMP_NUM_THREADS", omp)
+    assert R.threads_per_process(processes) == threads
+
+
+@pytest.mark.parametrize(("jobs", "omp", "threads"), [(1, None, 2), (1, "1", 1), (2, None, 1)])
+def test_fits_and_evaluations_are_given_the_threads_omp_num_threads_allows(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, jobs: int, omp: str | None, threads: int
+) -> None:
+    import hdril.reproduce as R
+
+    monkeypatch.setattr(R.os, "cpu_count", lambda: 2)
+    if omp is None:
+        monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    else:
+        monkeypatch.setenv("OMP_NUM_THREADS", omp)
+    run = _overlap_run(tmp_path, jobs=jobs)
+    fits: list[int] = []
+    run._fit = lambda name, threads, seed=None: fits.append(threads)  # type: ignore[method-assign]
+    run._evaluate_unit = lambda unit: (unit[2], unit[3], unit[0])  # type: ignore[method-assign]
+    run.train_and_evaluate()
+    assert fits and set(fits) == {threads}
+
+
 @pytest.mark.parametrize(("tune_workers", "workers"), [(None, 1), (2, 2)])
 def test_tuning_workers_default_to_jobs_and_split_the_cores(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, tune_workers: int | None, workers: int
@@ -232,6 +279,7 @@ def test_tuning_workers_default_to_jobs_and_split_the_cores(
     commands: list[list[str]] = []
     monkeypatch.setattr(R, "_run", lambda cmd, log, threads: commands.append(cmd))
     monkeypatch.setattr(R.os, "cpu_count", lambda: 4)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     monkeypatch.chdir(tmp_path)
     request = ReproduceRequest(
         "table_lift", "paper", Path("out"), conf_dir=CONF, tune=3, jobs=1, tune_workers=tune_workers

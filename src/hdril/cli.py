@@ -760,7 +760,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bl.add_argument("--no-baselines", action="store_true", help="no baseline rows")
     rp.add_argument("--workers", type=int, default=2, help="simulator processes")
-    rp.add_argument("--jobs", type=int, default=2, help="trainings run at once")
+    rp.add_argument(
+        "--jobs",
+        type=int,
+        default=2,
+        help="trainings run at once; each gets the cores divided by JOBS as torch threads, "
+        "at most OMP_NUM_THREADS where that is set",
+    )
     rp.add_argument(
         "--variants",
         nargs="+",

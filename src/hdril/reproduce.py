@@ -392,6 +392,15 @@ def _hdril(*args: str) -> list[str]:
     return [sys.executable, "-m", "hdril.cli", *args]
 
 
+def threads_per_process(processes: int) -> int:
+    """Torch threads for each of ``processes`` commands run at once: the machine's cores shared
+    out, and no more than an ``OMP_NUM_THREADS`` the caller set, so that two reproductions run
+    side by side, each told one thread, do not each take every core."""
+    share = max(1, (os.cpu_count() or 1) // max(1, processes))
+    cap = os.environ.get("OMP_NUM_THREADS", "").strip()
+    return min(share, int(cap)) if cap.isdigit() and int(cap) > 0 else share
+
+
 def _run(cmd: list[str], log: Path, threads: int) -> None:
     """Run one command with its output in ``log``; a failure names the log."""
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))
@@ -576,7 +585,7 @@ class Reproduction:
         shown = "<storage>" if req.tune_storage else f"sqlite:///{database}"
         budget = req.tune_budget or self.scale.tune_budget
         workers = req.tune_workers or req.jobs
-        threads = max(1, (os.cpu_count() or 1) // workers)
+        threads = threads_per_process(workers)
         for family in self.families():
             space = resolve_shipped(f"sweeps/{self.conf_task}/recipe/{family}.yaml")
             common = ["--storage", storage, "--study", self.study_name(family)]
@@ -755,7 +764,7 @@ class Reproduction:
             self.commands.append(shlex.join(["hdril", *self._evaluate_command(unit)[3:]]))
         todo = [u for u in units if not results.is_evaluation_dir(self.out / "eval" / u[0])]
         jobs = max(1, min(self.request.jobs, len(fits) + len(todo)))
-        threads = max(1, (os.cpu_count() or 1) // jobs)
+        threads = threads_per_process(jobs)
         fit_of_checkpoint = {str(run_dirs.checkpoint(self.run_dir(*f))): f for f in fits}
         with ThreadPoolExecutor(jobs) as pool:
             trained = {f: pool.submit(self._fit, f[0], threads, f[1]) for f in fits}
@@ -857,7 +866,7 @@ class Reproduction:
         out = self.out / "eval" / name
         if not results.is_evaluation_dir(out):
             self.say(f"evaluate: {name} ...")
-            threads = max(1, (os.cpu_count() or 1) // self.request.workers)
+            threads = threads_per_process(self.request.workers)
             _run(self._evaluate_command(unit), self.out / "logs" / f"evaluate_{name}.log", threads)
         self._done(f"evaluate {name}")
         return row, seed, results.load_run(out)
