@@ -163,19 +163,9 @@ def test_appending_to_a_file_another_process_reads_is_refused_by_name(
 ) -> None:
     path = copy_of(table_lift_test, tmp_path / "test.h5")
     before = path.read_bytes()
+    args = ("generate", "--task", "table_lift", "--split", "test", "--demos", "5")
     with h5py.File(path, "r"):
-        result = run_cli(
-            "generate",
-            "--task",
-            "table_lift",
-            "--split",
-            "test",
-            "--demos",
-            "5",
-            "--out",
-            str(path),
-            "--quiet",
-        )
+        result = run_cli(*args, "--out", str(path), "--quiet")
     if result.returncode == 0:
         pytest.skip("HDF5 file locking is disabled in this environment")
     assert_one_line_error(result, str(path), "in use by another process", "appended")
