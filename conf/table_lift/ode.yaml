@@ -1,5 +1,8 @@
 # hdril.models.variants.ODE on table_lift — paper Table 1 (dynamics single): encoder lr 2.0e-4,
 # decoder lr 4.0e-5, hidden 512, encoder FC 18, decoder FC 19.
+# The 18/19 FC layers are the paper's. At paper scale they cost GRU-GRU, Res and ResInt most
+# of their start dependence (docs/results/runs/table_lift-fc-depth-2026-12-24/). The Multi depth:
+#   --model.init_args.encoder_fc_layers 3 --model.init_args.decoder_fc_layers 5
 # Run: hdril fit -c conf/table_lift/ode.yaml   (quick: add -c conf/trainer/quick.yaml)
 seed_everything: 0
 model:
