@@ -223,6 +223,13 @@ def test_recipes_of_another_run_replace_tuning(tmp_path: Path) -> None:
         dataclasses.replace(request, recipes=tmp_path / "nowhere").check()
 
 
+def _omp_num_threads(monkeypatch: pytest.MonkeyPatch, value: str | None) -> None:
+    if value is None:
+        monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    else:
+        monkeypatch.setenv("OMP_NUM_THREADS", value)
+
+
 @pytest.mark.parametrize(
     ("cores", "processes", "omp", "threads"),
     [
@@ -244,10 +251,7 @@ def test_each_command_gets_its_share_of_the_cores_and_no_more_than_omp_num_threa
     import hdril.reproduce as R
 
     monkeypatch.setattr(R.os, "cpu_count", lambda: cores)
-    if omp is None:
-        monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
-    else:
-        monkeypatch.setenv("OMP_NUM_THREADS", omp)
+    _omp_num_threads(monkeypatch, omp)
     assert R.threads_per_process(processes) == threads
 
 
@@ -255,19 +259,25 @@ def test_each_command_gets_its_share_of_the_cores_and_no_more_than_omp_num_threa
 def test_fits_and_evaluations_are_given_the_threads_omp_num_threads_allows(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, jobs: int, omp: str | None, threads: int
 ) -> None:
+    """Fits share the cores by --jobs, evaluations by --workers (here 1, their threads 2 unless
+    OMP_NUM_THREADS says 1)."""
     import hdril.reproduce as R
 
     monkeypatch.setattr(R.os, "cpu_count", lambda: 2)
-    if omp is None:
-        monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
-    else:
-        monkeypatch.setenv("OMP_NUM_THREADS", omp)
+    _omp_num_threads(monkeypatch, omp)
     run = _overlap_run(tmp_path, jobs=jobs)
     fits: list[int] = []
     run._fit = lambda name, threads, seed=None: fits.append(threads)  # type: ignore[method-assign]
     run._evaluate_unit = lambda unit: (unit[2], unit[3], unit[0])  # type: ignore[method-assign]
     run.train_and_evaluate()
     assert fits and set(fits) == {threads}
+    evaluations: list[int] = []
+    monkeypatch.setattr(R, "_run", lambda cmd, log, threads: evaluations.append(threads))
+    monkeypatch.setattr(R.results, "load_run", lambda out: None)
+    request = dataclasses.replace(_overlap_run(tmp_path, jobs=jobs).request, workers=1)
+    run = Reproduction(request, say=lambda _: None)
+    run._evaluate_unit(run.evaluation_units()[0])
+    assert evaluations == [1 if omp == "1" else 2]
 
 
 @pytest.mark.parametrize(("tune_workers", "workers"), [(None, 1), (2, 2)])

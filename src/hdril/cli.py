@@ -765,7 +765,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=2,
         help="trainings run at once; each gets the cores divided by JOBS as torch threads, "
-        "at most OMP_NUM_THREADS where that is set",
+        "at most OMP_NUM_THREADS where that is set (evaluations: the cores divided by --workers)",
     )
     rp.add_argument(
         "--variants",

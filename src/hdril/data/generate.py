@@ -309,11 +309,11 @@ def _complete_file(request: GenerateRequest, resolved: dict[str, Any]) -> Datase
     path = request.out
     if request.overwrite or not path.exists():
         return None
-    meta = check_header(path)
-    _check_same_request(request, resolved, meta)
+    dataset = DemoDataset(path)
+    _check_same_request(request, resolved, dataset.meta)
     planned = planned_indices(request.demos, request.shard)
-    present = DemoDataset(path).load(("index",)).index
-    return None if np.setdiff1d(planned, present).size else meta
+    present = dataset.load(("index",)).index
+    return None if np.setdiff1d(planned, present).size else dataset.meta
 
 
 def _open_writer(request: GenerateRequest, resolved: dict[str, Any]) -> DatasetWriter:

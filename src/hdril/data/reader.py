@@ -28,6 +28,11 @@ from hdril.data.schema import (
 from hdril.errors import DatasetError
 
 
+def is_lock_error(exc: BaseException) -> bool:
+    """An HDF5 open refused because another process holds the file's lock."""
+    return "unable to lock file" in str(exc).lower()
+
+
 @contextmanager
 def _open(path: Path) -> Iterator[h5py.File]:
     if not path.exists():
@@ -42,7 +47,7 @@ def _open(path: Path) -> Iterator[h5py.File]:
         raise
     except OSError as exc:
         text = str(exc)
-        if "unable to lock file" in text.lower():
+        if is_lock_error(exc):
             raise DatasetError(
                 f"{path}: in use by another process (HDF5 file lock); wait for it to finish"
             ) from None

@@ -22,7 +22,7 @@ from types import TracebackType
 import h5py
 import numpy as np
 
-from hdril.data.reader import check_header
+from hdril.data.reader import check_header, is_lock_error
 from hdril.data.schema import (
     DEMO_FIELDS,
     FAILURE_FIELDS,
@@ -108,7 +108,7 @@ class DatasetWriter:
         try:
             handle = h5py.File(path, "r+")
         except OSError as exc:
-            if "unable to lock file" in str(exc).lower():
+            if is_lock_error(exc):
                 raise DatasetError(
                     f"{path}: in use by another process (HDF5 file lock); it cannot be appended "
                     "to until that process closes it"
