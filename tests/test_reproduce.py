@@ -461,6 +461,12 @@ def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeyp
     fitted.mkdir(parents=True)
     run_dirs.write_fit_summary(fitted, optimiser_steps=1234, epochs=2, interrupted=False)
     (fitted / run_dirs.FINISHED_FILE).write_text("61.5 s\n")
+    record = tmp_path / "eval" / "hdr_il-seed1" / "evaluation.json"
+    data = json.loads(record.read_text())
+    data["rollouts"] = [
+        {"index": i, "success": i == 0, "reason": f"leg {i} at height 0.0{i}"} for i in range(4)
+    ]
+    record.write_text(json.dumps(data))
     run.run()
     summary = json.loads((tmp_path / "comparison.json").read_text())
     assert summary["data_seed"] == 0 and summary["train_seeds"] == [0, 1]
@@ -480,6 +486,8 @@ def test_comparison_over_seeds_from_finished_evaluations(tmp_path: Path, monkeyp
     fits = table.split("## Fits")[1].split("\n## ")[0]
     assert "| resint_multi | 1 | 1,234 | 61.5 s |" in fits
     assert "| planner | 0 | — | — |" in fits and "ridge" not in fits  # baselines are not trained
+    failed = table.split("## Why executions failed")[1].split("\n## ")[0]
+    assert "| HDR-IL (seed 1) | 3 of 4 | 3 |" in failed and "re-planned" not in failed
 
 
 def test_a_comparison_without_hdr_il(tmp_path: Path, monkeypatch) -> None:

@@ -1,6 +1,10 @@
 # hdril.models.variants.GruGru on peg_in_hole — paper Table 1 (dynamics single): encoder lr 5.0e-5,
 # decoder lr 5.0e-5, hidden 1024, encoder FC 20, decoder FC 21.
 # Run: hdril fit -c conf/peg_in_hole/gru_gru.yaml   (quick: add -c conf/trainer/quick.yaml)
+# At this size 10 minutes of a 2-core AVX2 CPU buy ~0.4 epochs; at Table 1's Multi size
+# (--model.init_args.hidden_size=512 --model.init_args.encoder_fc_layers=3
+# --model.init_args.decoder_fc_layers=5) 10 minutes of an AVX-512-BF16 CPU buy ~15
+# (docs/results/peg_in_hole.md).
 seed_everything: 0
 model:
   class_path: hdril.models.variants.GruGru

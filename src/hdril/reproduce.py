@@ -1092,6 +1092,15 @@ class Reproduction:
                 "",
                 orders,
             ]
+        failures = results.failure_markdown(runs)
+        if failures:
+            lines += [
+                "## Why executions failed",
+                "",
+                f"Per row: {results.FAILURE_MEANING}.",
+                "",
+                failures,
+            ]
         lines += self.fits_section()
         lines += self.paired_section(units, paired)
         lines += self.missing_section(missing)

@@ -273,3 +273,37 @@ def test_orders_run_get_a_table_for_the_rows_that_choose_them(tmp_path: Path) ->
     assert "<th>B</th>" not in table  # its order was given, not chosen
     page = write_report(runs[1:], tmp_path / "none", ReportOptions(attention=False))
     assert 'id="orders-table"' not in page.path.read_text()
+
+
+def test_failed_executions_are_tabled_by_kind(tmp_path: Path) -> None:
+    study = tmp_path / "study"
+    reasons = ["leg 0 at height 0.01", "leg 2 at height 0.03", "table tilted 9.5 deg"]
+    fabricate_eval_dir(
+        study, "a", label="A", variant="gru_gru", gifs=0,
+        overrides={"rollouts": [
+            {"index": k, "success": False, "reason": why} for k, why in enumerate(reasons)
+        ]},
+    )  # fmt: skip
+    fabricate_eval_dir(
+        study, "b", label="B", variant="ridge", gifs=0,
+        overrides={"rollouts": [{"index": k, "success": True, "reason": ""} for k in range(3)]},
+    )  # fmt: skip
+    runs = load_runs([study])
+    report = write_report(runs, tmp_path / "out", ReportOptions(attention=False))
+    page = report.path.read_text()
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    failed = {r["name"]: r["failures"] for r in summary["runs"]}
+    assert failed["A"] == {
+        "open_loop": {
+            "executions": 3,
+            "failures": 3,
+            "kinds": {"leg # at height #": 2, "table tilted # deg": 1},
+        }
+    }
+    assert failed["B"]["open_loop"]["kinds"] == {}
+    table = page.split('id="failures-table"')[1].split("</table>")[0]
+    assert "<th>leg # at height #</th><th>table tilted # deg</th><th>other</th>" in table
+    assert "<th>A</th><td>3 of 3</td><td>2</td><td>1</td><td>0</td>" in table
+    assert "<th>B</th><td>0 of 3</td><td>0</td><td>0</td><td>0</td>" in table
+    page = write_report(runs[1:], tmp_path / "none", ReportOptions(attention=False))
+    assert 'id="failures-table"' not in page.path.read_text()

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from hdril.errors import HdrilError
+from hdril.eval.failures import FailureKinds, ranked_kinds
 from hdril.eval.order_agreement import OrderAgreement
 from hdril.eval.stats import Rate, RepeatedRate, wilson_interval
 from hdril.jsonsafe import number_or_nan, write_json
@@ -96,6 +97,7 @@ class Rollout:
     true_sequence: tuple[str, ...] | None = None
     sequence: tuple[str, ...] | None = None
     replanned_sequence: tuple[str, ...] | None = None
+    replanned_reason: str | None = None
 
 
 @dataclass(frozen=True)
@@ -297,6 +299,9 @@ def _rollouts(value: Any, base: Path, where: str) -> list[Rollout]:
                 success=bool(_need(item, "success", ctx)),
                 reason=str(item.get("reason") or ""),
                 replanned_success=None if replanned is None else bool(replanned),
+                replanned_reason=None
+                if replanned is None
+                else str(item.get("replanned_reason") or ""),
                 gif=_resolve(base, item.get("gif"), ctx, "gif"),
                 executions=_outcomes(item.get("executions"), ctx, "executions"),
                 replanned_executions=_outcomes(
@@ -778,6 +783,54 @@ ORDER_MEANING = (
 )
 
 
+def failure_kinds(run: EvalRun, replanned: bool) -> FailureKinds | None:
+    """The kinds of ``run``'s failed executions, open loop or re-planned (first executions
+    only); None where the mode was not executed."""
+    if replanned:
+        return FailureKinds.of(
+            (r.replanned_success, r.replanned_reason or "")
+            for r in run.rollouts
+            if r.replanned_success is not None
+        )
+    return FailureKinds.of((r.success, r.reason) for r in run.rollouts)
+
+
+FAILURE_MEANING = (
+    "the failed executions of each row by the task's reason, every measured number in it "
+    "written #, the commonest kinds over all rows in columns and the rest under other"
+)
+
+
+def failure_table(
+    runs: Sequence[EvalRun], names: Sequence[str], limit: int = 5
+) -> tuple[list[str], list[list[str]]]:
+    """(head, rows): each run's failed executions by kind, under its name in ``names``, open
+    loop and (a second row) re-planned where executed, the ``limit`` commonest kinds over all
+    runs as columns; no rows when no run failed."""
+    tallies: list[tuple[str, FailureKinds]] = []
+    for name, run in zip(names, runs, strict=True):
+        for replanned, suffix in ((False, ""), (True, ", re-planned")):
+            tally = failure_kinds(run, replanned)
+            if tally is not None:
+                tallies.append((name + suffix, tally))
+    kinds = ranked_kinds((tally for _, tally in tallies), limit)
+    head = ["failed", *(f"`{kind}`" for kind in kinds), "other"]
+    if not any(tally.failures for _, tally in tallies):
+        return head, []
+    rows = []
+    for name, tally in tallies:
+        shown = [tally.kinds.get(kind, 0) for kind in kinds]
+        failed = f"{tally.failures} of {tally.executions}"
+        rows.append([name, failed, *(str(n) for n in shown), str(tally.failures - sum(shown))])
+    return head, rows
+
+
+def failure_markdown(runs: Sequence[EvalRun], limit: int = 5) -> str:
+    """:func:`failure_table` under the runs' labels, as Markdown; empty when no run failed."""
+    head, rows = failure_table(runs, [r.label for r in runs], limit)
+    return markdown_table(["model", *head], rows) + "\n" if rows else ""
+
+
 def markdown_report(runs: Sequence[EvalRun]) -> str:
     """``evaluation.md``: the table of ``runs`` on one test file with what it measures."""
     first = runs[0]
@@ -791,6 +844,9 @@ def markdown_report(runs: Sequence[EvalRun]) -> str:
     orders = order_markdown(runs)
     if orders:
         orders = f"\nPrimitive orders run: {ORDER_MEANING}.\n\n" + orders
+    failures = failure_markdown(runs)
+    if failures:
+        failures = f"\nWhy executions failed: {FAILURE_MEANING}.\n\n" + failures
     return (
         f"# Evaluation: {first.task}, {first.num_starts} held-out starts\n\n"
         f"Trajectory error per {unit}: Euclidean distance of both grippers' positions, mean ± one "
@@ -800,6 +856,7 @@ def markdown_report(runs: Sequence[EvalRun]) -> str:
         + hands
         + repeated
         + orders
+        + failures
         + "\n"
         + "\n".join(f"- {r.label}: `{r.command}`" for r in runs)
         + "\n"

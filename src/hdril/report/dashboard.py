@@ -20,12 +20,15 @@ from typing import Any
 from hdril.errors import HdrilError
 from hdril.eval.paired import MODE_TITLES, MODES, pooled_cells, runs_against_reference
 from hdril.eval.results import (
+    FAILURE_MEANING,
     ORDER_HEAD,
     ORDER_MEANING,
     REPEATED_HEAD,
     REPEATED_MEANING,
     EvalRun,
     display_names,
+    failure_kinds,
+    failure_table,
     group_by_task,
     order_cells,
     repeated_cells,
@@ -287,17 +290,28 @@ def _rows_html(
     caption: str,
 ) -> str:
     """A table of the runs ``cells_of`` has cells for (under ``head``); empty if none."""
-    body = [
-        f"<tr><th>{_e(name)}</th>" + "".join(f"<td>{_e(c)}</td>" for c in cells) + "</tr>"
+    rows = [
+        [name, *cells]
         for name, run in zip(display_names(runs), runs)
         if (cells := cells_of(run)) is not None
     ]
-    if not body:
+    return _table_html(head, rows, table_id, caption)
+
+
+def _table_html(
+    head: Sequence[str], rows: Sequence[Sequence[str]], table_id: str, caption: str
+) -> str:
+    """Rows of (run name, cells...) under ``head``; empty if there are none."""
+    if not rows:
         return ""
+    body = "".join(
+        f"<tr><th>{_e(row[0])}</th>" + "".join(f"<td>{_e(c)}</td>" for c in row[1:]) + "</tr>"
+        for row in rows
+    )
     heads = "".join(f"<th>{_e(h)}</th>" for h in ("run", *head))
     return (
         f'<table class="success" id="{table_id}"><caption>{_e(caption)}</caption>'
-        f"<thead><tr>{heads}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+        f"<thead><tr>{heads}</tr></thead><tbody>{body}</tbody></table>"
     )
 
 
@@ -311,6 +325,13 @@ def _orders_html(runs: Sequence[EvalRun]) -> str:
     """The primitive orders run by the rows that choose theirs; empty if none does."""
     caption = f"Primitive orders run: {ORDER_MEANING}"
     return _rows_html(runs, ORDER_HEAD, order_cells, "orders-table", caption)
+
+
+def _failures_html(runs: Sequence[EvalRun]) -> str:
+    """The failed executions of every run by kind; empty if none failed."""
+    head, rows = failure_table(runs, display_names(runs))
+    caption = f"Why executions failed: {FAILURE_MEANING}"
+    return _table_html([h.strip("`") for h in head], rows, "failures-table", caption)
 
 
 def _success_html(runs: Sequence[EvalRun]) -> str:
@@ -465,6 +486,7 @@ def render_html(
     parts.append(_success_html(runs))
     parts.append(_repeated_html(runs))
     parts.append(_orders_html(runs))
+    parts.append(_failures_html(runs))
     data = figs.add("success", F.success_figure(success_rows(runs)))
     parts.append(_img(data, "success rates with 95 % intervals"))
     for name, run in zip(names, runs):
@@ -537,6 +559,17 @@ def render_html(
     )
 
 
+def _failures_summary(run: EvalRun) -> dict[str, Any]:
+    """Per execution mode recorded: executions, failures and the count of each failure kind."""
+    out = {}
+    for mode, replanned in (("open_loop", False), ("replanned", True)):
+        tally = failure_kinds(run, replanned)
+        if tally is not None:
+            kinds = dict(tally.kinds.most_common())
+            out[mode] = {"executions": tally.executions, "failures": tally.failures, "kinds": kinds}
+    return out
+
+
 def _summary(
     runs: Sequence[EvalRun], tables: Sequence[ComparisonTable], attention: dict[str, AttentionMap]
 ) -> dict[str, Any]:
@@ -553,6 +586,7 @@ def _summary(
                 "open_loop": None if r.open_loop is None else asdict(r.open_loop),
                 "replanned": None if r.replanned is None else asdict(r.replanned),
                 "planner_accuracy": r.planner_accuracy,
+                "failures": _failures_summary(r.run),
             }
             for r in rows
         ],
