@@ -325,6 +325,9 @@ CASES: list[Case] = [
     ("reproduce", lambda d, t: _repro("--conf-dir", str(t / "none"))(d, t), "--conf-dir"),
     ("reproduce", _repro("--compare-only"), "--compare-only: no evaluation of this request"),
     ("reproduce", _repro("--compare-only", "--tune", "2"), "it excludes --tune"),
+    ("reproduce", _repro("--family-config", "single"), "expected FAMILY=CONFIG"),
+    ("reproduce", _repro("--family-config", "big=conf/scale/paper.yaml"), "no such family"),
+    ("reproduce", _repro("--family-config", "single=none.yaml"), "none.yaml: no such file"),
     # training (LightningCLI)
     ("fit", _fit("fit", "--trainer.max_epochs", "nan"), "trainer.max_epochs"),
     ("fit", _fit("fit", "--seed_everything", "-1"), "--seed_everything must be between"),

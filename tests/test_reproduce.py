@@ -155,6 +155,9 @@ def test_recorded_command_line_makes_the_same_request(tmp_path: Path, monkeypatc
         budgets={"gru_gru": "00:00:30:00", "planner": "00:00:05:00"},
         steps={"resint_multi": 911}, seeds=(0, 1, 2), baselines=("ridge", "nearest_multi"),
         tune=4, tune_budget="00:00:02:00",
+        family_configs={
+            "single": (CONF / "size/single_at_multi_size.yaml", CONF / "scale/demo_single.yaml")
+        },
     )  # fmt: skip
     bare = ReproduceRequest("table_lift", "small", tmp_path / "o", baselines=())
     pushed = ReproduceRequest(
@@ -833,6 +836,60 @@ def test_tuning_trials_get_the_overlays_of_their_familys_fits(
         assert fit_configs[-1] == str(run.tuned_config(family))
     single = studies[run.study_name("single")]
     assert str(CONF / "scale/demo_single.yaml") in single
+
+
+def test_a_family_config_resizes_that_familys_fits_and_trials_only(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """--family-config: laid on the family's fits and tuning trials after the scale's overlays
+    and before its recipe; the other families are untouched, and the study's name carries the
+    file's digest, so a shared storage never resumes trials of another network size."""
+    ran: list[list[str]] = []
+    monkeypatch.setattr("hdril.reproduce._run", lambda cmd, log, threads: ran.append(cmd))
+    size = CONF / "size/single_at_multi_size.yaml"
+    request = ReproduceRequest(
+        "peg_in_hole", "paper", tmp_path / "out", conf_dir=CONF, tune=2,
+        family_configs={"single": (size,)},
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    run.tune()
+    plain = Reproduction(dataclasses.replace(request, family_configs={}), say=lambda _: None)
+    assert run.study_name("single") != plain.study_name("single")
+    assert run.study_name("single").startswith(plain.study_name("single") + "-cfg")
+    assert run.study_name("multi") == plain.study_name("multi")
+    studies = {cmd[cmd.index("--study") + 1]: cmd for cmd in ran if "run" in cmd}
+    trial = studies[run.study_name("single")]
+    configs = [trial[i + 1] for i, a in enumerate(trial) if a == "-c"]
+    assert configs == [str(CONF / "scale/paper.yaml"), str(size)]
+    for name in ("gru_gru", "resint"):
+        fit = run.fit_args(name)
+        fit_configs = [fit[i + 1] for i, a in enumerate(fit) if a == "-c"]
+        assert fit_configs == [
+            str(CONF / f"peg_in_hole/{name}.yaml"),
+            *configs,
+            str(run.tuned_config("single")),
+        ]
+    for name in ("resint_multi", "planner", "ridge"):
+        assert str(size) not in run.fit_args(name), name
+    for bad, message in (("[1, 2]\n", "expected a mapping"), ("a: [\n", "not readable YAML")):
+        (tmp_path / "bad.yaml").write_text(bad)
+        broken = dataclasses.replace(request, family_configs={"multi": (tmp_path / "bad.yaml",)})
+        with pytest.raises(HdrilError, match=rf"--family-config multi=.*bad.yaml: {message}"):
+            broken.check()
+
+
+def test_the_single_size_config_resizes_every_single_variant(capsys) -> None:
+    """conf/size/single_at_multi_size.yaml merges into each single variant's own config."""
+    size = str(CONF / "size/single_at_multi_size.yaml")
+    singles = (("peg_in_hole", "gru_gru"), ("peg_in_hole", "resint"), ("table_lift", "ode"))
+    for task, name in singles:
+        args = ["fit", "-c", str(CONF / task / f"{name}.yaml"), "-c", size, "--print_config"]
+        assert hdril(args) == 0
+        model = yaml.safe_load(capsys.readouterr().out)["model"]
+        assert model["class_path"].startswith("hdril.models.variants."), name
+        init = model["init_args"]
+        shape = (init["hidden_size"], init["encoder_fc_layers"], init["decoder_fc_layers"])
+        assert shape == (512, 3, 5), name
 
 
 def test_a_scale_names_the_overlays_of_every_family() -> None:

@@ -16,7 +16,7 @@ from hdril.models import variants as V
 from hdril.training import main
 
 ROOT = Path(__file__).resolve().parents[1]
-OVERLAYS = ("trainer", "scale", "logger")  # partial configs laid over a variant's
+OVERLAYS = ("trainer", "scale", "logger", "size")  # partial configs laid over a variant's
 # closed-form, tested in tests/models/test_baselines.py and test_nearest_order.py
 BASELINES = ("average", "nearest", "ridge", "nearest_order")
 CONFIGS = sorted(

@@ -42,8 +42,8 @@ def misses(eval_dir: Path) -> dict[str, object]:
     xs = [abs(float(m["x"])) for m in peg]
     depths = [float(m["depth"]) for m in peg]
     inside = sum(
-        abs(float(m["x"])) <= SLOT_HALF_WIDTH_M and abs(float(m["z"])) <= SLOT_HALF_WIDTH_M
-        for m in peg
+        x <= SLOT_HALF_WIDTH_M and abs(float(m["z"])) <= SLOT_HALF_WIDTH_M
+        for x, m in zip(xs, peg, strict=True)
     )
     successes = sum(bool(r["success"]) for r in rollouts)
     return {

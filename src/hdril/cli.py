@@ -396,6 +396,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 "--seeds entry), e.g. resint_multi=911 or resint_multi=1333,1153,1150"
             )
         steps[name] = int(value) if len(counts) == 1 else tuple(int(c) for c in counts)
+    family_configs: dict[str, tuple[Path, ...]] = {}
+    for item in args.family_config:
+        family, sep, value = item.partition("=")
+        if not sep or not value:
+            raise HdrilError(
+                f"--family-config {item!r}: expected FAMILY=CONFIG, e.g. "
+                "single=conf/size/single_at_multi_size.yaml"
+            )
+        family_configs[family] = (*family_configs.get(family, ()), Path(value))
     request = ReproduceRequest(
         task=args.task,
         scale=args.scale,
@@ -409,6 +418,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         samples=args.samples,
         gifs=args.gifs,
         extra_fit_args=tuple(args.fit_arg),
+        family_configs=family_configs,
         tune=args.tune,
         tune_budget=args.tune_budget,
         tune_storage=args.tune_storage,
@@ -777,6 +787,15 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--samples", type=int, default=8)
     rp.add_argument("--gifs", type=int, default=1, help="rollout GIFs per variant")
     rp.add_argument("--fit-arg", action="append", default=[], help="extra hdril fit argument")
+    rp.add_argument(
+        "--family-config",
+        action="append",
+        default=[],
+        metavar="FAMILY=CONFIG",
+        help="another config for every fit and tuning trial of one family (single, multi, "
+        "planner), after the scale's overlays and before its recipe: e.g. the single models at "
+        "another network size, tuned and trained at that size",
+    )
     rp.add_argument(
         "--conf-dir",
         type=path_arg,

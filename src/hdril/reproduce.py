@@ -33,6 +33,7 @@ run on other machines and copied into ``eval/``) and names, with their commands,
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import os
 import shlex
 import subprocess
@@ -162,6 +163,9 @@ class ReproduceRequest:
     samples: int = 8
     gifs: int = 1
     extra_fit_args: tuple[str, ...] = ()
+    # family -> configs laid on every fit and tuning trial of that family after the scale's
+    # overlays (e.g. another network size for the single models), before its recipe
+    family_configs: dict[str, tuple[Path, ...]] = field(default_factory=dict)
     budgets: dict[str, str] = field(default_factory=dict)  # overrides of the scale's budgets
     # optimiser-step budgets, no time limit: one count for every training seed, or one per
     # seed in ``train_seeds`` order (e.g. each seed's timed fit on another machine)
@@ -206,6 +210,8 @@ class ReproduceRequest:
         args += ["--samples", str(self.samples), "--gifs", str(self.gifs)]
         for extra in self.extra_fit_args:
             args.append(f"--fit-arg={extra}")
+        for family, configs in sorted(self.family_configs.items()):
+            args += [a for c in configs for a in ("--family-config", f"{family}={c}")]
         for name, budget in sorted(self.budgets.items()):
             args += ["--budget", f"{name}={budget}"]
         for name, steps in sorted(self.steps.items()):
@@ -300,6 +306,14 @@ class ReproduceRequest:
                 raise HdrilError(f"--pushes must be between 0 and {2**32 - 1}, got {self.pushes}")
             if task_class(self.task).push_rule is None:
                 raise HdrilError(f"--pushes: task {self.task!r} declares no pushes (no push_rule)")
+        for family, configs in self.family_configs.items():
+            if family not in TUNED_FAMILIES:
+                raise HdrilError(
+                    f"--family-config {family}=...: no such family; one of "
+                    f"{', '.join(TUNED_FAMILIES)}"
+                )
+            for config in configs:
+                _check_family_config(family, config)
         if self.tune_workers is not None and not 1 <= self.tune_workers <= 512:
             raise HdrilError(f"--tune-workers must be between 1 and 512, got {self.tune_workers}")
         if self.variants:
@@ -317,6 +331,21 @@ class ReproduceRequest:
         check_output_path(self.out, "--out", directory=True)
         if self.data_dir is not None:
             check_output_path(self.data_dir, "--data-dir", directory=True)
+
+
+def _check_family_config(family: str, config: Path) -> None:
+    """A ``--family-config`` file exists and is a YAML mapping (what ``hdril fit -c`` reads)."""
+    import yaml
+
+    where = f"--family-config {family}={config}"
+    if not config.is_file():
+        raise HdrilError(f"{where}: no such file")
+    try:
+        loaded = yaml.safe_load(config.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise HdrilError(f"{where}: not readable YAML ({exc})") from None
+    if not isinstance(loaded, dict) or not loaded:
+        raise HdrilError(f"{where}: expected a mapping of config keys, e.g. model: init_args: ...")
 
 
 def _hdr_il_parts() -> tuple[str, ...]:
@@ -556,16 +585,27 @@ class Reproduction:
         return row.family if row is not None and row.family in TUNED_FAMILIES else None
 
     def overlay_args(self, family: str) -> list[str]:
-        """``-c`` arguments of the scale's overlays on ``family``'s fits and tuning trials."""
-        return [arg for o in self.scale.overlays[family] for arg in ("-c", str(self.conf / o))]
+        """``-c`` arguments of the scale's overlays on ``family``'s fits and tuning trials,
+        then the run's ``--family-config`` files of that family."""
+        configs = [self.conf / o for o in self.scale.overlays[family]]
+        configs += self.request.family_configs.get(family, ())
+        return [arg for c in configs for arg in ("-c", str(c))]
 
     def tuned_config(self, family: str) -> Path:
         """The best recipe trial's values of ``family``, an overlay for each of its fits."""
         return self.out / "tuned" / f"{family}.yaml"
 
     def study_name(self, family: str) -> str:
+        """One study per task, scale, data seed and family; a family's ``--family-config`` files
+        add their contents' digest, so a shared storage never resumes a study whose trials
+        trained another network."""
         req = self.request
-        return f"{req.task}-recipe-{family}-{req.scale}-data{req.seed}"
+        name = f"{req.task}-recipe-{family}-{req.scale}-data{req.seed}"
+        configs = req.family_configs.get(family, ())
+        if configs:
+            digest = hashlib.sha256(b"\0".join(c.read_bytes() for c in configs)).hexdigest()
+            name += f"-cfg{digest[:8]}"
+        return name
 
     def tune(self) -> None:
         """One Optuna study per family over ``sweeps/<task>/recipe/<family>.yaml``: the same

@@ -801,6 +801,17 @@ FAILURE_MEANING = (
 )
 
 
+def failure_modes(run: EvalRun) -> list[tuple[str, FailureKinds]]:
+    """Each execution mode ``run`` recorded (``open_loop``, then ``replanned``) with the kinds
+    of its failures."""
+    found = []
+    for mode, replanned in (("open_loop", False), ("replanned", True)):
+        tally = failure_kinds(run, replanned)
+        if tally is not None:
+            found.append((mode, tally))
+    return found
+
+
 def failure_table(
     runs: Sequence[EvalRun], names: Sequence[str], limit: int = 5
 ) -> tuple[list[str], list[list[str]]]:
@@ -809,10 +820,8 @@ def failure_table(
     runs as columns; no rows when no run failed."""
     tallies: list[tuple[str, FailureKinds]] = []
     for name, run in zip(names, runs, strict=True):
-        for replanned, suffix in ((False, ""), (True, ", re-planned")):
-            tally = failure_kinds(run, replanned)
-            if tally is not None:
-                tallies.append((name + suffix, tally))
+        for mode, tally in failure_modes(run):
+            tallies.append((name if mode == "open_loop" else f"{name}, re-planned", tally))
     kinds = ranked_kinds((tally for _, tally in tallies), limit)
     head = ["failed", *(f"`{kind}`" for kind in kinds), "other"]
     if not any(tally.failures for _, tally in tallies):

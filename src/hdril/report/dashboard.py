@@ -27,7 +27,7 @@ from hdril.eval.results import (
     REPEATED_MEANING,
     EvalRun,
     display_names,
-    failure_kinds,
+    failure_modes,
     failure_table,
     group_by_task,
     order_cells,
@@ -561,13 +561,14 @@ def render_html(
 
 def _failures_summary(run: EvalRun) -> dict[str, Any]:
     """Per execution mode recorded: executions, failures and the count of each failure kind."""
-    out = {}
-    for mode, replanned in (("open_loop", False), ("replanned", True)):
-        tally = failure_kinds(run, replanned)
-        if tally is not None:
-            kinds = dict(tally.kinds.most_common())
-            out[mode] = {"executions": tally.executions, "failures": tally.failures, "kinds": kinds}
-    return out
+    return {
+        mode: {
+            "executions": tally.executions,
+            "failures": tally.failures,
+            "kinds": dict(tally.kinds.most_common()),
+        }
+        for mode, tally in failure_modes(run)
+    }
 
 
 def _summary(
