@@ -1,0 +1,103 @@
+"""Every trial of a run's recipe studies, beside the closed-form baselines' validation error.
+
+    python docs/results/study_trials.py RUN_DIR [--baselines NAME ...] [--baseline-run DIR]
+
+A study's best value means little alone: a recipe that reaches 1.8 cm in a 5-minute trial has
+learned something only if the average trajectory, the nearest demo and ridge regression do
+worse on the same validation split. RUN_DIR is an ``hdril reproduce`` output folder: its
+studies are read from ``RUN_DIR/tuning/optuna.db``, and each baseline's ``val/err_cm/all`` from
+its fit's ``metrics.csv`` (``RUN_DIR/runs/<task>/<baseline>/seed0``, or ``--baseline-run``'s
+where the run reused another run's baseline evaluations), so the trials and the baselines are
+measured on the split the printed seeds name. The seeds that make a trial
+reproducible (its sampler stream, its training seed, the data split) are printed with it, read
+from the trial's own ``config.yaml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import optuna
+import yaml
+
+from hdril.sweep.study import SEARCH_ATTR, trial_seed
+
+METRIC = "val/err_cm/all"
+
+
+def _baseline_errors(run: Path, names: list[str]) -> list[tuple[str, float, dict]]:
+    """(name, last validation error, data section of its config) of each baseline's fit."""
+    found = []
+    for name in names:
+        fits = sorted(run.glob(f"runs/*/{name}/seed*"))
+        if not fits:
+            sys.exit(f"{run}: no fit of baseline {name!r} under runs/<task>/{name}/")
+        rows = [r for r in csv.DictReader((fits[0] / "metrics.csv").open()) if r.get(METRIC)]
+        if not rows:
+            sys.exit(f"{fits[0]}/metrics.csv: no {METRIC}")
+        data = yaml.safe_load((fits[0] / "config.yaml").read_text())["data"]
+        found.append((name, float(rows[-1][METRIC]), data))
+    return found
+
+
+def _trial_seeds(trial: optuna.trial.FrozenTrial) -> str:
+    """``seed_everything / data.split_seed`` of the config the trial's fit ran with."""
+    config = Path(trial.user_attrs.get("config", ""))
+    if not config.is_file():
+        return "—"
+    loaded = yaml.safe_load(config.read_text())
+    data = loaded.get("data", {})
+    return f"{loaded.get('seed_everything')} / {data.get('split_seed')}"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("run", type=Path)
+    parser.add_argument("--baselines", nargs="+", default=["average", "nearest", "ridge"])
+    parser.add_argument("--baseline-run", type=Path, help="the run that fitted the baselines")
+    args = parser.parse_args(argv)
+    database = args.run / "tuning" / "optuna.db"
+    if not database.is_file():
+        sys.exit(f"{database}: no such study storage")
+    storage = f"sqlite:///{database}"
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    baselines = _baseline_errors(args.baseline_run or args.run, args.baselines)
+    print(f"# Every trial of the recipe studies of `{args.run}`\n")
+    print(
+        f"Value: the trial's best `{METRIC}` (cm; the planner's study: best `val/loss`), on the "
+        "validation split of the run's data. Seeds: the sampler seed of trial *k* is "
+        "`SeedSequence([sampler seed, k])` (`hdril.sweep.study.trial_seed`), the same in every "
+        "study of that sampler seed; *training / split seed* are the trial's `seed_everything` "
+        "and `data.split_seed`.\n"
+    )
+    print("Closed-form baselines on the same validation split (fitted once, no seed):\n")
+    print("| baseline | `val/err_cm/all` | data.split_seed / val_fraction |\n|---|---|---|")
+    for name, error, data in baselines:
+        print(f"| {name} | {error:.3f} | {data.get('split_seed')} / {data.get('val_fraction')} |")
+    print()
+    for summary in sorted(optuna.get_all_study_summaries(storage), key=lambda s: s.study_name):
+        study = optuna.load_study(study_name=summary.study_name, storage=storage)
+        sampler_seed = study.user_attrs.get(SEARCH_ATTR, {}).get("sampler", {}).get("seed")
+        trials = study.trials
+        keys = list(trials[0].params)
+        best = study.best_trial.number
+        print(f"## {summary.study_name} (sampler seed {sampler_seed})\n")
+        head = ["trial", "trial sampler seed", "training / split seed", "value"]
+        head += [k.split(".")[-1] for k in keys]
+        print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
+        for t in trials:
+            cells = [f"{t.params[k]:.2g}" if isinstance(t.params[k], float) else str(t.params[k])
+                     for k in keys]  # fmt: skip
+            stream = "—" if sampler_seed is None else str(trial_seed(sampler_seed, t.number))
+            value = "—" if t.value is None else f"{t.value:.4g}"
+            name = f"{t.number} **(best)**" if t.number == best else str(t.number)
+            row = [name, stream, _trial_seeds(t), value, *cells]
+            print("| " + " | ".join(row) + " |")
+        print()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,67 @@
+"""``docs/results/study_trials.py``: every trial of a run's studies with its seeds, beside the
+closed-form baselines' validation error on the same split."""
+
+from __future__ import annotations
+
+import runpy
+import sys
+from pathlib import Path
+
+import optuna
+import pytest
+import yaml
+
+from hdril.sweep.study import SEARCH_ATTR, trial_seed
+
+SCRIPT = Path(__file__).resolve().parents[2] / "docs/results/study_trials.py"
+
+
+def _run(monkeypatch: pytest.MonkeyPatch, *args: str) -> None:
+    monkeypatch.setattr(sys, "argv", [str(SCRIPT), *args])
+    runpy.run_path(str(SCRIPT), run_name="__main__")
+
+
+def test_trials_are_listed_with_their_seeds_and_the_baselines(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    (run / "tuning").mkdir(parents=True)
+    storage = f"sqlite:///{run / 'tuning' / 'optuna.db'}"
+    study = optuna.create_study(study_name="toy-recipe-multi", storage=storage)
+    study.set_user_attr(SEARCH_ATTR, {"sampler": {"name": "tpe", "seed": 7}})
+    for number, (lr, value) in enumerate([(1e-3, 2.5), (3e-4, 1.25)]):
+        config = tmp_path / f"trial-{number}.yaml"
+        config.write_text(yaml.safe_dump({"seed_everything": 3, "data": {"split_seed": 5}}))
+        trial = optuna.trial.create_trial(
+            params={"model.init_args.encoder_lr": lr},
+            distributions={
+                "model.init_args.encoder_lr": optuna.distributions.FloatDistribution(1e-4, 1e-2)
+            },
+            value=value,
+            user_attrs={"config": str(config)},
+        )
+        study.add_trial(trial)
+    for name, error in (("average", 2.0), ("ridge", 0.5)):
+        fit = run / "runs" / "toy" / name / "seed0"
+        fit.mkdir(parents=True)
+        (fit / "metrics.csv").write_text(f"epoch,step,val/err_cm/all\n0,0,{error}\n")
+        (fit / "config.yaml").write_text(
+            yaml.safe_dump({"data": {"split_seed": 5, "val_fraction": 0.1}})
+        )
+    _run(monkeypatch, str(run), "--baselines", "average", "ridge")
+    out = capsys.readouterr().out
+    assert "| average | 2.000 | 5 / 0.1 |" in out and "| ridge | 0.500 | 5 / 0.1 |" in out
+    assert "## toy-recipe-multi (sampler seed 7)" in out
+    assert f"| 0 | {trial_seed(7, 0)} | 3 / 5 | 2.5 | 0.001 |" in out
+    assert f"| 1 **(best)** | {trial_seed(7, 1)} | 3 / 5 | 1.25 | 0.0003 |" in out
+
+
+def test_a_missing_storage_or_baseline_is_named(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    with pytest.raises(SystemExit, match=r"optuna\.db: no such study storage"):
+        _run(monkeypatch, str(tmp_path))
+    (tmp_path / "tuning").mkdir()
+    optuna.create_study(study_name="s", storage=f"sqlite:///{tmp_path / 'tuning' / 'optuna.db'}")
+    with pytest.raises(SystemExit, match="no fit of baseline 'nearest'"):
+        _run(monkeypatch, str(tmp_path), "--baselines", "nearest")
