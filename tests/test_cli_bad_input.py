@@ -84,6 +84,10 @@ def _repro(*extra: str) -> Callable[[Path, Path], list[str]]:
     return build
 
 
+def _multi_sweep() -> list[str]:
+    return ["sweep", "run", str(ROOT / "sweeps/table_lift/multi.yaml"), "--trials", "2"]
+
+
 CASES: list[Case] = [
     # generate: numbers out of range, nan, paths that cannot be written
     ("generate", _gen("--demos", "-1"), "--demos must be between"),
@@ -263,6 +267,17 @@ CASES: list[Case] = [
         lambda d, t: ["sweep", "best", "--storage", str(t / "x.log"), "--out", str(t / "b.yaml")],
         "no study storage",
     ),
+    (
+        "sweep",
+        lambda d, t: [*_multi_sweep(), "--enqueue", str(t / "none.yaml")],
+        "none.yaml: no such file",
+    ),
+    ("sweep", lambda d, t: [*_multi_sweep(), "--enqueue", ""], "empty path"),
+    (
+        "sweep",
+        lambda d, t: [*_multi_sweep(), "--enqueue", str(ROOT / "conf/scale/paper.yaml")],
+        "not searched by",
+    ),
     ("sweep", lambda d, t: ["sweep", "best", "--out", ""], "empty path"),
     ("sweep", lambda d, t: ["sweep", "best", "--out", "/proc/b.yaml"], "/proc"),
     ("sweep", lambda d, t: ["sweep", "best", "--out", str(t)], "expected one of .yaml"),
@@ -325,6 +340,13 @@ CASES: list[Case] = [
     ("reproduce", lambda d, t: _repro("--conf-dir", str(t / "none"))(d, t), "--conf-dir"),
     ("reproduce", _repro("--compare-only"), "--compare-only: no evaluation of this request"),
     ("reproduce", _repro("--compare-only", "--tune", "2"), "it excludes --tune"),
+    ("reproduce", _repro("--tune-prior", "."), "need --tune TRIALS"),
+    ("reproduce", _repro("--tune", "2", "--tune-prior", "nowhere"), "no such folder"),
+    (
+        "reproduce",
+        lambda d, t: _repro("--tune", "2", "--tune-prior", str(t))(d, t),
+        "no recipe for single, multi, planner",
+    ),
     ("reproduce", _repro("--family-config", "single"), "expected FAMILY=CONFIG"),
     ("reproduce", _repro("--family-config", "big=conf/scale/paper.yaml"), "no such family"),
     ("reproduce", _repro("--family-config", "single=none.yaml"), "none.yaml: no such file"),

@@ -871,11 +871,52 @@ def test_a_family_config_resizes_that_familys_fits_and_trials_only(
         ]
     for name in ("resint_multi", "planner", "ridge"):
         assert str(size) not in run.fit_args(name), name
-    for bad, message in (("[1, 2]\n", "expected a mapping"), ("a: [\n", "not readable YAML")):
+    for bad, message in (("[1, 2]\n", "expected a mapping"), ("a: [\n", "invalid YAML")):
         (tmp_path / "bad.yaml").write_text(bad)
         broken = dataclasses.replace(request, family_configs={"multi": (tmp_path / "bad.yaml",)})
         with pytest.raises(HdrilError, match=rf"--family-config multi=.*bad.yaml: {message}"):
             broken.check()
+
+
+def test_a_tune_prior_is_enqueued_in_every_familys_study(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """--tune-prior DIR: each family's study is run with ``--enqueue DIR/<family>.yaml``; the
+    recipes are checked against the family's space before anything runs, and the study names
+    (hence resumes) do not change."""
+    ran: list[list[str]] = []
+    monkeypatch.setattr("hdril.reproduce._run", lambda cmd, log, threads: ran.append(cmd))
+    prior = ROOT / "docs/results/runs/peg_in_hole_wide-fair-2026-12-17/tuned"
+    request = ReproduceRequest(
+        "peg_in_hole", "paper", tmp_path / "out", conf_dir=CONF, tune=9, tune_prior=prior,
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    run.tune()
+    plain = Reproduction(dataclasses.replace(request, tune_prior=None), say=lambda _: None)
+    studies = {cmd[cmd.index("--study") + 1]: cmd for cmd in ran if "run" in cmd}
+    assert sorted(studies) == sorted(plain.study_name(f) for f in ("single", "multi", "planner"))
+    for family in ("single", "multi", "planner"):
+        cmd = studies[run.study_name(family)]
+        assert cmd[cmd.index("--enqueue") + 1] == str(prior / f"{family}.yaml")
+        assert cmd[cmd.index("--trials") + 1] == "9"
+    assert f"--tune 9 --tune-prior {prior}" in request.command_line()
+    # a recipe for every family, each a point of that family's space
+    partial = tmp_path / "partial"
+    partial.mkdir()
+    for family in ("single", "multi"):
+        shutil.copy(prior / f"{family}.yaml", partial / f"{family}.yaml")
+    with pytest.raises(HdrilError, match=r"--tune-prior .*: no recipe for planner"):
+        Reproduction(dataclasses.replace(request, tune_prior=partial))
+    recipe = yaml.safe_load((prior / "planner.yaml").read_text())
+    recipe["data"]["batch_size"] = 48
+    (partial / "planner.yaml").write_text(yaml.safe_dump(recipe))
+    with pytest.raises(HdrilError, match=r"--tune-prior: recipe .*planner.yaml: data.batch_size"):
+        Reproduction(dataclasses.replace(request, tune_prior=partial))
+    with pytest.raises(HdrilError, match="need --tune TRIALS"):
+        dataclasses.replace(request, tune=None).check()
+    with pytest.raises(HdrilError, match=r"--tune-prior .*nowhere: no such folder"):
+        dataclasses.replace(request, tune_prior=tmp_path / "nowhere").check()
+    assert not (tmp_path / "out").exists(), "refused before anything was written"
 
 
 def test_the_single_size_config_resizes_every_single_variant(capsys) -> None:

@@ -23,7 +23,9 @@ from pathlib import Path
 import optuna
 import yaml
 
-from hdril.sweep.study import SEARCH_ATTR, trial_seed
+from hdril.run_dirs import optimiser_steps
+from hdril.sweep.recipes import ENQUEUED_FROM
+from hdril.sweep.study import RUN_DIR, SEARCH_ATTR, trial_seed
 
 METRIC = "val/err_cm/all"
 
@@ -53,6 +55,13 @@ def _trial_seeds(trial: optuna.trial.FrozenTrial) -> str:
     return f"{loaded.get('seed_everything')} / {data.get('split_seed')}"
 
 
+def _steps(trial: optuna.trial.FrozenTrial) -> str:
+    """The optimiser steps the trial's fit ran in its budget (its run's ``fit.json``)."""
+    run = trial.user_attrs.get(RUN_DIR)
+    steps = optimiser_steps(Path(run)) if run else None
+    return "—" if steps is None else str(steps)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("run", type=Path)
@@ -70,8 +79,10 @@ def main(argv: list[str] | None = None) -> None:
         f"Value: the trial's best `{METRIC}` (cm; the planner's study: best `val/loss`), on the "
         "validation split of the run's data. Seeds: the sampler seed of trial *k* is "
         "`SeedSequence([sampler seed, k])` (`hdril.sweep.study.trial_seed`), the same in every "
-        "study of that sampler seed; *training / split seed* are the trial's `seed_everything` "
-        "and `data.split_seed`.\n"
+        "study of that sampler seed (an *enqueued* trial's values come from the recipe file "
+        "named, `hdril sweep run --enqueue`); *training / split seed* are the trial's "
+        "`seed_everything` and `data.split_seed`; *steps*: the optimiser steps its fit ran in "
+        "the trial's time (its `fit.json`).\n"
     )
     print("Closed-form baselines on the same validation split (fitted once, no seed):\n")
     print("| baseline | `val/err_cm/all` | data.split_seed / val_fraction |\n|---|---|---|")
@@ -85,16 +96,18 @@ def main(argv: list[str] | None = None) -> None:
         keys = list(trials[0].params)
         best = study.best_trial.number
         print(f"## {summary.study_name} (sampler seed {sampler_seed})\n")
-        head = ["trial", "trial sampler seed", "training / split seed", "value"]
+        head = ["trial", "trial sampler seed", "training / split seed", "steps", "value"]
         head += [k.split(".")[-1] for k in keys]
         print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
         for t in trials:
             cells = [f"{t.params[k]:.2g}" if isinstance(t.params[k], float) else str(t.params[k])
                      for k in keys]  # fmt: skip
             stream = "—" if sampler_seed is None else str(trial_seed(sampler_seed, t.number))
+            if ENQUEUED_FROM in t.user_attrs:  # its values were fixed, not sampled
+                stream = f"enqueued: `{t.user_attrs[ENQUEUED_FROM]}`"
             value = "—" if t.value is None else f"{t.value:.4g}"
             name = f"{t.number} **(best)**" if t.number == best else str(t.number)
-            row = [name, stream, _trial_seeds(t), value, *cells]
+            row = [name, stream, _trial_seeds(t), _steps(t), value, *cells]
             print("| " + " | ".join(row) + " |")
         print()
 

@@ -28,14 +28,9 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
 
 
 def _load_yaml(path: Path) -> dict[str, Any]:
-    import yaml
+    from hdril.yaml_file import read_yaml
 
-    if not path.is_file():
-        raise HdrilError(f"{path}: no such config file")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise HdrilError(f"{path}: invalid YAML ({exc})") from None
+    data = read_yaml(path, str(path), missing="no such config file") or {}
     if not isinstance(data, dict):
         raise HdrilError(f"{path}: expected a mapping with task_config / physics / rig")
     unknown = sorted(set(data) - {"task_config", "physics", "rig"})
@@ -423,6 +418,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         tune_budget=args.tune_budget,
         tune_storage=args.tune_storage,
         tune_workers=args.tune_workers,
+        tune_prior=Path(args.tune_prior) if args.tune_prior else None,
         pushes=args.pushes,
         recipes=Path(args.recipes) if args.recipes else None,
         progress_planner=args.progress_planner,
@@ -844,6 +840,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="trials run at once, each with cores / N threads (default: --jobs); e.g. "
         "--tune-workers 2 --jobs 1 tunes on two one-thread workers and then trains one model at "
         "a time on the whole machine",
+    )
+    rp.add_argument(
+        "--tune-prior",
+        metavar="DIR",
+        help="with --tune, each family's study also tries the recipe another run tuned (its "
+        "tuned/ folder, e.g. a related task's) as one of its TRIALS trials, so the study's best "
+        "is at least as good on its metric (hdril sweep run --enqueue)",
     )
     rp.add_argument(
         "--recipes",

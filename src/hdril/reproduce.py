@@ -65,6 +65,7 @@ from hdril.models.catalog import (
 from hdril.resources import conf_dir as find_conf_dir
 from hdril.resources import resolve_shipped
 from hdril.sim.tasks import task_class
+from hdril.yaml_file import read_yaml
 
 # HDR-IL's row again on a task of several orders, its planner kept to the declared ones
 # (hdril evaluate --planner-orders declared)
@@ -176,6 +177,8 @@ class ReproduceRequest:
     tune_budget: str | None = None  # one trial's trainer.max_time; None: the scale's
     tune_storage: str | None = None  # the studies' storage; None: <out>/tuning/optuna.db
     tune_workers: int | None = None  # parallel trials of a study; None: ``jobs``
+    # another run's tuned/ folder: each family's study tries that recipe as one of its trials
+    tune_prior: Path | None = None
     pushes: int | None = None  # push seed: every row evaluated a second time under pushes
     recipes: Path | None = None  # another run's tuned/ folder: its recipes instead of tuning
     progress_planner: bool = False  # also a planner with progress_input, and HDR-IL's row with it
@@ -228,6 +231,8 @@ class ReproduceRequest:
                 args += ["--tune-storage", "<storage>"]  # may hold a password: never echoed
             if self.tune_workers is not None:
                 args += ["--tune-workers", str(self.tune_workers)]
+            if self.tune_prior is not None:
+                args += ["--tune-prior", str(self.tune_prior)]
         if self.pushes is not None:
             args += ["--pushes", str(self.pushes)]
         if self.recipes is not None:
@@ -294,8 +299,13 @@ class ReproduceRequest:
             raise HdrilError(f"--tune-budget {self.tune_budget}: expected a positive DD:HH:MM:SS")
         if self.compare_only and self.tune is not None:
             raise HdrilError("--compare-only runs nothing; it excludes --tune")
-        if self.tune is None and (self.tune_budget or self.tune_storage or self.tune_workers):
-            raise HdrilError("--tune-budget, --tune-storage and --tune-workers need --tune TRIALS")
+        tune_options = (self.tune_budget, self.tune_storage, self.tune_workers, self.tune_prior)
+        if self.tune is None and any(o is not None for o in tune_options):
+            raise HdrilError(
+                "--tune-budget, --tune-storage, --tune-workers and --tune-prior need --tune TRIALS"
+            )
+        if self.tune_prior is not None and not self.tune_prior.is_dir():
+            raise HdrilError(f"--tune-prior {self.tune_prior}: no such folder")
         if self.recipes is not None:
             if self.tune is not None:
                 raise HdrilError("--recipes reuses recipes tuned before; it excludes --tune")
@@ -335,15 +345,8 @@ class ReproduceRequest:
 
 def _check_family_config(family: str, config: Path) -> None:
     """A ``--family-config`` file exists and is a YAML mapping (what ``hdril fit -c`` reads)."""
-    import yaml
-
     where = f"--family-config {family}={config}"
-    if not config.is_file():
-        raise HdrilError(f"{where}: no such file")
-    try:
-        loaded = yaml.safe_load(config.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise HdrilError(f"{where}: not readable YAML ({exc})") from None
+    loaded = read_yaml(config, where)
     if not isinstance(loaded, dict) or not loaded:
         raise HdrilError(f"{where}: expected a mapping of config keys, e.g. model: init_args: ...")
 
@@ -527,6 +530,8 @@ class Reproduction:
         self.several_orders = len(task_class(request.task).sequences()) > 1
         self.choosers = self.order_choosers()
         self.commands: list[str] = []
+        if request.tune_prior is not None:
+            self.check_prior(request.tune_prior)
         tuning = 0 if request.tune is None else len(self.families())
         self.total_steps = 2 + tuning + len(self.fits()) + len(self.evaluations())
 
@@ -627,7 +632,7 @@ class Reproduction:
         workers = req.tune_workers or req.jobs
         threads = threads_per_process(workers)
         for family in self.families():
-            space = resolve_shipped(f"sweeps/{self.conf_task}/recipe/{family}.yaml")
+            space = self.recipe_space(family)
             common = ["--storage", storage, "--study", self.study_name(family)]
             run = [
                 "sweep", "run", str(space), "--trials", str(req.tune),
@@ -638,6 +643,8 @@ class Reproduction:
                 "--set", f"data.test_path={self.test_path}",
                 "--set", f"trainer.max_time={budget}",
             ]  # fmt: skip
+            if req.tune_prior is not None:
+                run += ["--enqueue", str(req.tune_prior / f"{family}.yaml")]
             best = ["sweep", "best", *common, "--params-only", "--overwrite"]
             best += ["--out", str(self.tuned_config(family))]
             for cmd in (run, best):
@@ -650,17 +657,36 @@ class Reproduction:
             _run(_hdril(*best), log, threads=1)
             self._done(f"tune {family}")
 
+    def recipe_space(self, family: str) -> Path:
+        return resolve_shipped(f"sweeps/{self.conf_task}/recipe/{family}.yaml")
+
+    def check_prior(self, source: Path) -> None:
+        """``--tune-prior``: a recipe for each family, each a point of that family's space."""
+        from hdril.sweep.recipes import read_recipe
+        from hdril.sweep.space import load_space
+
+        for family, recipe in self._recipe_files(source, "--tune-prior").items():
+            try:
+                read_recipe(recipe, load_space(self.recipe_space(family)))
+            except HdrilError as exc:
+                raise HdrilError(f"--tune-prior: {exc}") from None
+
+    def _recipe_files(self, source: Path, option: str) -> dict[str, Path]:
+        """Each family's recipe in a run's ``tuned/`` folder, or an error naming those missing."""
+        files = {family: source / f"{family}.yaml" for family in self.families()}
+        missing = [family for family, path in files.items() if not path.is_file()]
+        if missing:
+            raise HdrilError(
+                f"{option} {source}: no recipe for {', '.join(missing)} "
+                f"(expected {', '.join(f'{f}.yaml' for f in missing)}, as a run's tuned/ holds)"
+            )
+        return files
+
     def reuse_recipes(self, source: Path) -> None:
         """``--recipes``: each family's recipe as another run tuned it (e.g. on a related task),
         copied into ``tuned/`` so this run's folder says what its fits used."""
-        missing = [f for f in self.families() if not (source / f"{f}.yaml").is_file()]
-        if missing:
-            raise HdrilError(
-                f"--recipes {source}: no recipe for {', '.join(missing)} "
-                f"(expected {', '.join(f'{f}.yaml' for f in missing)}, as a run's tuned/ holds)"
-            )
-        for family in self.families():
-            recipe, target = source / f"{family}.yaml", self.tuned_config(family)
+        for family, recipe in self._recipe_files(source, "--recipes").items():
+            target = self.tuned_config(family)
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_text(f"# Reused by --recipes from {recipe}\n{recipe.read_text()}")
             self.say(f"recipe: {family} from {recipe} (not tuned here)")

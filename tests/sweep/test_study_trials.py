@@ -11,7 +11,9 @@ import optuna
 import pytest
 import yaml
 
-from hdril.sweep.study import SEARCH_ATTR, trial_seed
+from hdril.run_dirs import write_fit_summary
+from hdril.sweep.recipes import ENQUEUED_FROM
+from hdril.sweep.study import RUN_DIR, SEARCH_ATTR, trial_seed
 
 SCRIPT = Path(__file__).resolve().parents[2] / "docs/results/study_trials.py"
 
@@ -29,16 +31,23 @@ def test_trials_are_listed_with_their_seeds_and_the_baselines(
     storage = f"sqlite:///{run / 'tuning' / 'optuna.db'}"
     study = optuna.create_study(study_name="toy-recipe-multi", storage=storage)
     study.set_user_attr(SEARCH_ATTR, {"sampler": {"name": "tpe", "seed": 7}})
-    for number, (lr, value) in enumerate([(1e-3, 2.5), (3e-4, 1.25)]):
+    for number, (lr, value) in enumerate([(1e-3, 2.5), (3e-4, 1.25), (2e-3, 3.0)]):
         config = tmp_path / f"trial-{number}.yaml"
         config.write_text(yaml.safe_dump({"seed_everything": 3, "data": {"split_seed": 5}}))
+        run_dir = tmp_path / f"trial-{number}"
+        run_dir.mkdir()
+        if number != 1:  # trial 1's fit left no fit.json (e.g. written before the file existed)
+            write_fit_summary(run_dir, optimiser_steps=100 + number, epochs=1, interrupted=False)
+        attrs = {"config": str(config), RUN_DIR: str(run_dir)}
+        if number == 2:  # a recipe enqueued (hdril sweep run --enqueue), not sampled
+            attrs[ENQUEUED_FROM] = "wide/tuned/multi.yaml"
         trial = optuna.trial.create_trial(
             params={"model.init_args.encoder_lr": lr},
             distributions={
                 "model.init_args.encoder_lr": optuna.distributions.FloatDistribution(1e-4, 1e-2)
             },
             value=value,
-            user_attrs={"config": str(config)},
+            user_attrs=attrs,
         )
         study.add_trial(trial)
     for name, error in (("average", 2.0), ("ridge", 0.5)):
@@ -52,8 +61,9 @@ def test_trials_are_listed_with_their_seeds_and_the_baselines(
     out = capsys.readouterr().out
     assert "| average | 2.000 | 5 / 0.1 |" in out and "| ridge | 0.500 | 5 / 0.1 |" in out
     assert "## toy-recipe-multi (sampler seed 7)" in out
-    assert f"| 0 | {trial_seed(7, 0)} | 3 / 5 | 2.5 | 0.001 |" in out
-    assert f"| 1 **(best)** | {trial_seed(7, 1)} | 3 / 5 | 1.25 | 0.0003 |" in out
+    assert f"| 0 | {trial_seed(7, 0)} | 3 / 5 | 100 | 2.5 | 0.001 |" in out
+    assert f"| 1 **(best)** | {trial_seed(7, 1)} | 3 / 5 | — | 1.25 | 0.0003 |" in out
+    assert "| 2 | enqueued: `wide/tuned/multi.yaml` | 3 / 5 | 102 | 3 | 0.002 |" in out
 
 
 def test_a_missing_storage_or_baseline_is_named(

@@ -65,6 +65,16 @@ def add_sweep_parser(sub: Any) -> None:
         metavar="KEY=VALUE",
         help="fixed override for every trial, e.g. trainer.max_epochs=3 (not exported)",
     )
+    run.add_argument(
+        "--enqueue",
+        action="append",
+        default=[],
+        metavar="RECIPE.yaml",
+        type=path_arg,
+        help="a recipe to try as a trial before sampling (a value for every searched key, as "
+        "hdril sweep best --params-only writes), e.g. the one a related task's study chose; "
+        "not enqueued again once a trial holds it; repeatable",
+    )
     _storage_args(run)
     run.set_defaults(func=cmd_sweep_run)
 
@@ -122,6 +132,7 @@ def cmd_sweep_run(args: argparse.Namespace) -> int:
         threads=args.threads,
         configs=tuple(args.config),
         overrides=parse_assignments(args.set),
+        enqueue=tuple(args.enqueue),
     )
     try:
         outcome = run_sweep(request)

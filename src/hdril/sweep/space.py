@@ -348,17 +348,11 @@ def parse_space(data: Any, source: str) -> SearchSpace:
 
 def load_space(path: str | Path) -> SearchSpace:
     """Read and check a space file; its base and trial configs must exist."""
-    import yaml
-
     from hdril.resources import resolve_shipped
+    from hdril.yaml_file import read_yaml
 
     path = resolve_shipped(path)  # sweeps/<task>/x.yaml is also found in an installed hdril
-    if not path.is_file():
-        raise HdrilError(f"{path}: no such search-space file")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise HdrilError(f"{path}: invalid YAML ({exc})") from None
+    data = read_yaml(path, str(path), missing="no such search-space file")
     space = parse_space(data, str(path))
     base, *trial_configs = (str(resolve_shipped(c)) for c in (space.base, *space.trial_configs))
     for config in (base, *trial_configs):

@@ -26,6 +26,7 @@ from typing import Any
 
 from hdril.errors import HdrilError
 from hdril.run_dirs import study_root
+from hdril.sweep.recipes import enqueue_recipes, read_recipe
 from hdril.sweep.space import SearchSpace, check_config_keys, check_study_name, load_space
 from hdril.sweep.storage import default_storage, describe, normalize_url, open_storage
 
@@ -46,6 +47,7 @@ class SweepRequest:
     threads: int | None = None  # torch threads per worker; default cores // workers
     configs: Sequence[str] = ()  # more -c files for every trial (not exported)
     overrides: Mapping[str, Any] = field(default_factory=dict)  # --set KEY=VALUE (not exported)
+    enqueue: Sequence[str] = ()  # recipe files tried as trials before sampling (--enqueue)
 
     @property
     def storage_url(self) -> str:
@@ -145,6 +147,7 @@ def prepare(request: SweepRequest) -> tuple[SearchSpace, str, int]:
             raise HdrilError(f"-c {config}: no such config file")
     space, name = _space_and_name(request)
     check_config_keys(space, request.configs, request.overrides)
+    recipes = [read_recipe(path, space) for path in request.enqueue]
     storage = open_storage(request.storage_url)
     study = S.open_study(storage, name, space, base_text=Path(space.base).read_text())
     S.fail_stale(study)  # trials of workers that died since the last run: their places reopen
@@ -156,6 +159,8 @@ def prepare(request: SweepRequest) -> tuple[SearchSpace, str, int]:
             f"{describe(request.storage_url)}; pass another --study or --run-root "
             "(nothing was deleted)"
         )
+    for said in enqueue_recipes(study, recipes, request.trials):
+        print(f"[hdril sweep] study {name}: {said}", file=sys.stderr, flush=True)
     return space, name, S.counted(study)
 
 
