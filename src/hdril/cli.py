@@ -837,9 +837,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--tune-workers",
         type=int,
         metavar="N",
-        help="trials run at once, each with cores / N threads (default: --jobs); e.g. "
-        "--tune-workers 2 --jobs 1 tunes on two one-thread workers and then trains one model at "
-        "a time on the whole machine",
+        help="trials run at once, each with cores / N threads (default: --jobs). Timed trials "
+        "side by side get what the others leave, so their values depend on each other's load; "
+        "the fair protocol runs them one at a time, as the final fits run "
+        "(docs/results/README.md)",
     )
     rp.add_argument(
         "--tune-prior",
