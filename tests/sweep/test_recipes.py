@@ -77,6 +77,10 @@ def test_a_recipe_is_read_as_dotted_keys_with_the_spaces_types(tmp_path: Path) -
         "data.batch_size": 64,
     }
     assert type(recipe.params["model.init_args.hidden_size"]) is int
+    # PyYAML reads ``1e-3`` (no dot) as a string; a space file accepts it, so a recipe does too
+    data["model"]["init_args"]["encoder_lr"] = "1e-3"
+    reread = read_recipe(_write(tmp_path, data), _space())
+    assert reread.params["model.init_args.encoder_lr"] == 1e-3
 
 
 @pytest.mark.parametrize(

@@ -21,11 +21,11 @@ from pathlib import Path
 from typing import Any
 
 from optuna.study import Study
-from optuna.trial import FrozenTrial, TrialState
+from optuna.trial import FrozenTrial
 
 from hdril.errors import HdrilError
 from hdril.sweep import study as S
-from hdril.sweep.space import Param, SearchSpace, normalize_key
+from hdril.sweep.space import Param, SearchSpace, normalize_key, parse_number
 from hdril.yaml_file import read_yaml
 
 ENQUEUED_FROM = "enqueued_from"  # user attr of an enqueued trial: the recipe file it came from
@@ -58,14 +58,7 @@ def _checked_value(param: Param, value: Any, where: str) -> Any:
                 return choice
         listed = ", ".join(repr(c) for c in param.choices)
         raise HdrilError(f"{where}: {value!r} is not one of the space's choices ({listed})")
-    integer = param.kind == "int"
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise HdrilError(f"{where}: expected a number, got {value!r}")
-    if integer and float(value) != int(value):
-        raise HdrilError(f"{where}: expected an integer, got {value!r}")
-    number = int(value) if integer else float(value)
-    if not math.isfinite(number):
-        raise HdrilError(f"{where}: expected a finite number, got {value!r}")
+    number = parse_number(value, where, integer=param.kind == "int")
     assert param.low is not None and param.high is not None
     if not param.low <= number <= param.high:
         raise HdrilError(f"{where}: {number!r} is outside the space's [{param.low}, {param.high}]")
@@ -125,8 +118,7 @@ def enqueue_recipes(study: Study, recipes: Sequence[Recipe], trials: int) -> lis
         if holder is not None:
             said.append(f"{recipe.source}: already trial {holder.number}, not enqueued again")
             continue
-        waiting = sum(t.state == TrialState.WAITING for t in present)
-        if S.counted(study) + waiting >= trials:
+        if sum(S.counts(t) for t in present) >= trials:  # started or waiting
             said.append(
                 f"{recipe.source}: not enqueued, the study's {trials} trials are all taken "
                 "(raise --trials to try it)"

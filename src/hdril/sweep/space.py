@@ -177,7 +177,8 @@ def normalize_key(key: str) -> str:
     return key
 
 
-def _number(value: Any, where: str, integer: bool) -> float | int:
+def parse_number(value: Any, where: str, integer: bool) -> float | int:
+    """A number of a space or recipe file, or an error naming ``where``."""
     if isinstance(value, bool) or value is None:
         raise HdrilError(f"{where}: expected a number, got {value!r}")
     if isinstance(value, str):
@@ -219,14 +220,14 @@ def parse_param(key: str, spec: Any, source: str) -> Param:
         if name not in spec:
             raise HdrilError(f"{where}: '{name}' is missing")
     integer = kind == "int"
-    low = _number(spec["low"], f"{where}.low", integer)
-    high = _number(spec["high"], f"{where}.high", integer)
+    low = parse_number(spec["low"], f"{where}.low", integer)
+    high = parse_number(spec["high"], f"{where}.high", integer)
     log = spec.get("log", False)
     if not isinstance(log, bool):
         raise HdrilError(f"{where}.log: expected true or false, got {log!r}")
     step = spec.get("step")
     if step is not None:
-        step = _number(step, f"{where}.step", integer)
+        step = parse_number(step, f"{where}.step", integer)
         if step <= 0:
             raise HdrilError(f"{where}.step: must be positive, got {step}")
         if log:
