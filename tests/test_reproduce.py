@@ -919,6 +919,34 @@ def test_a_tune_prior_is_enqueued_in_every_familys_study(
     assert not (tmp_path / "out").exists(), "refused before anything was written"
 
 
+def test_a_tune_score_names_its_own_studies(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """--tune-score SPEC: every family's study is run with ``--score SPEC`` under a name of its
+    own, so a storage shared with best-scored studies never mixes the two measures; ``best``
+    keeps the plain names (those studies resume)."""
+    ran: list[list[str]] = []
+    monkeypatch.setattr("hdril.reproduce._run", lambda cmd, log, threads: ran.append(cmd))
+    request = ReproduceRequest(
+        "peg_in_hole", "paper", tmp_path / "out", conf_dir=CONF, tune=9, tune_score="median:3",
+    )  # fmt: skip
+    run = Reproduction(request, say=lambda _: None)
+    run.tune()
+    plain = Reproduction(dataclasses.replace(request, tune_score=None), say=lambda _: None)
+    best = Reproduction(dataclasses.replace(request, tune_score="best"), say=lambda _: None)
+    studies = {cmd[cmd.index("--study") + 1]: cmd for cmd in ran if "run" in cmd}
+    for family in ("single", "multi", "planner"):
+        assert run.study_name(family) == plain.study_name(family) + "-median3"
+        assert best.study_name(family) == plain.study_name(family)
+        cmd = studies[run.study_name(family)]
+        assert cmd[cmd.index("--score") + 1] == "median:3"
+    assert "--tune 9 --tune-score median:3" in request.command_line()
+    with pytest.raises(HdrilError, match=r"--tune-score: the count after 'median:'"):
+        dataclasses.replace(request, tune_score="median:x").check()
+    with pytest.raises(HdrilError, match="--tune-score need --tune TRIALS"):
+        dataclasses.replace(request, tune=None).check()
+
+
 def test_the_single_size_config_resizes_every_single_variant(capsys) -> None:
     """conf/size/single_at_multi_size.yaml merges into each single variant's own config."""
     size = str(CONF / "size/single_at_multi_size.yaml")

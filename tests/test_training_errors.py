@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import os
+import signal
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import h5py
 import pytest
 import torch
 
+from hdril import run_dirs
 from hdril.cli import main as hdril
 from hdril.errors import HdrilError
-from hdril.training import FiniteGuard
+from hdril.training import SIGTERM_STATUS, FiniteGuard
 from tests.test_training import ROOT, _args
 
 CONFIG = ROOT / "conf/table_lift/gru_gru.yaml"
@@ -90,6 +94,40 @@ def test_a_diverged_loss_or_nan_metric_stops_the_run() -> None:
     with pytest.raises(HdrilError, match=r"test metrics are NaN or infinite \(test/err_cm/all"):
         guard.on_test_epoch_end(trainer, None)
     guard.on_validation_epoch_end(trainer, None)  # only val/ metrics count there
+
+
+class _SigtermAfterTwoSteps(FiniteGuard):
+    """The fit's own guard, which also sends this process SIGTERM after its second step (its
+    first validation has written a checkpoint), as a job scheduler or ``kill`` would."""
+
+    def on_train_batch_end(self, trainer: Any, *args: Any) -> None:
+        super().on_train_batch_end(trainer, *args)
+        if trainer.global_step == 2:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+
+def test_a_fit_stopped_by_sigterm_fails_and_resumes(
+    table_lift_train: Path, table_lift_test: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """Lightning ends a fit on SIGTERM with a SystemExit that carries no code; read as success,
+    ``hdril reproduce`` marked such a run trained and evaluated its early checkpoint."""
+    args = _args(CONFIG, table_lift_train, table_lift_test, tmp_path / "runs")
+    steps = ["--trainer.max_steps", "4", "--trainer.val_check_interval", "1"]
+    run = tmp_path / "runs/table_lift/gru_gru/seed0"
+    monkeypatch.setattr("hdril.training.FiniteGuard", _SigtermAfterTwoSteps)
+    before = signal.getsignal(signal.SIGTERM)
+    try:
+        assert hdril(["fit", *args, *steps]) == SIGTERM_STATUS == 143
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert "hdril: error: stopped by SIGTERM before the fit ended" in err.splitlines()[-1]
+    assert not (run / run_dirs.FIT_FILE).exists()  # no summary of a fit that did not end
+    assert (run / "checkpoints/last.ckpt").is_file()
+    monkeypatch.setattr("hdril.training.FiniteGuard", FiniteGuard)
+    assert hdril(["fit", *args, *steps, "--ckpt_path", "last"]) == 0
+    assert run_dirs.optimiser_steps(run) == 4
 
 
 @pytest.mark.parametrize("command", ["fit", "test", "predict", "validate"])

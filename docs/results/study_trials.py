@@ -1,6 +1,7 @@
 """Every trial of a run's recipe studies, beside the closed-form baselines' validation error.
 
     python docs/results/study_trials.py RUN_DIR [--baselines NAME ...] [--baseline-run DIR]
+        [--storage URL] [--rescore SPEC ...]
 
 A study's best value means little alone: a recipe that reaches 1.8 cm in a 5-minute trial has
 learned something only if the average trajectory, the nearest demo and ridge regression do
@@ -10,7 +11,13 @@ its fit's ``metrics.csv`` (``RUN_DIR/runs/<task>/<baseline>/seed0``, or ``--base
 where the run reused another run's baseline evaluations), so the trials and the baselines are
 measured on the split the printed seeds name. The seeds that make a trial
 reproducible (its sampler stream, its training seed, the data split) are printed with it, read
-from the trial's own ``config.yaml``.
+from the trial's own ``config.yaml``. ``--storage`` reads the studies from another storage (a
+study run by ``hdril sweep run`` outside ``hdril reproduce``, or on PostgreSQL).
+
+``--rescore best median:3 ...`` adds, per score (``hdril.sweep.score``), the value each trial
+would have had under it and which trial that score chooses. It is computed from the values the
+trial reported at each validation (its intermediate values, one per epoch), so it can be asked
+of a finished study without training anything again.
 """
 
 from __future__ import annotations
@@ -23,9 +30,12 @@ from pathlib import Path
 import optuna
 import yaml
 
+from hdril.errors import HdrilError
 from hdril.run_dirs import optimiser_steps
 from hdril.sweep.recipes import ENQUEUED_FROM
-from hdril.sweep.study import RUN_DIR, SEARCH_ATTR, trial_seed
+from hdril.sweep.score import TrialScore, parse_score
+from hdril.sweep.storage import normalize_url, open_storage, storage_file
+from hdril.sweep.study import RUN_DIR, SEARCH_ATTR, SPACE_ATTR, trial_seed
 
 METRIC = "val/err_cm/all"
 
@@ -62,27 +72,79 @@ def _steps(trial: optuna.trial.FrozenTrial) -> str:
     return "—" if steps is None else str(steps)
 
 
+def _history(trial: optuna.trial.FrozenTrial) -> list[float]:
+    """The trial's validation values, oldest first."""
+    return [trial.intermediate_values[step] for step in sorted(trial.intermediate_values)]
+
+
+def _rescored(
+    trials: list[optuna.trial.FrozenTrial], score: TrialScore, maximize: bool
+) -> tuple[dict[int, float], int | None]:
+    """Each complete trial's value under ``score``, and the trial it chooses."""
+    values = {
+        t.number: score.of(_history(t), maximize)
+        for t in trials
+        if t.state == optuna.trial.TrialState.COMPLETE and t.intermediate_values
+    }
+    if not values:
+        return values, None
+    pick = max if maximize else min
+    return values, pick(values, key=lambda n: values[n])
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("run", type=Path)
     parser.add_argument("--baselines", nargs="+", default=["average", "nearest", "ridge"])
     parser.add_argument("--baseline-run", type=Path, help="the run that fitted the baselines")
+    parser.add_argument(
+        "--storage", help="the studies' storage (default: sqlite:///RUN_DIR/tuning/optuna.db)"
+    )
+    parser.add_argument(
+        "--rescore",
+        nargs="+",
+        default=[],
+        metavar="SPEC",
+        help="also each trial's value by these scores: best, mean:K, median:K",
+    )
     args = parser.parse_args(argv)
-    database = args.run / "tuning" / "optuna.db"
-    if not database.is_file():
-        sys.exit(f"{database}: no such study storage")
-    storage = f"sqlite:///{database}"
+    try:
+        scores = [parse_score(spec, f"--rescore {spec}") for spec in args.rescore]
+    except HdrilError as exc:
+        sys.exit(str(exc))
+    if args.storage is None:
+        database = args.run / "tuning" / "optuna.db"
+        if not database.is_file():
+            sys.exit(f"{database}: no such study storage")
+        storage = f"sqlite:///{database}"
+    else:
+        try:
+            url = normalize_url(args.storage)
+        except HdrilError as exc:
+            sys.exit(str(exc))
+        local = storage_file(url)
+        if local is not None and not local.is_file():
+            sys.exit(f"--storage {args.storage}: no such study storage")
+        storage = open_storage(url, heartbeat=False)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     baselines = _baseline_errors(args.baseline_run or args.run, args.baselines)
-    print(f"# Every trial of the recipe studies of `{args.run}`\n")
+    print(f"# Every trial of the recipe studies of `{args.storage or args.run}`\n")
+    rescored = (
+        " *by SPEC*: the trial's value had its study been scored by SPEC (`hdril.sweep.score`: "
+        "`mean:K` / `median:K` of its last K validations), from the values it reported at each "
+        "validation; *chooses* marks the trial each score would pick."
+        if scores
+        else ""
+    )
     print(
-        f"Value: the trial's best `{METRIC}` (cm; the planner's study: best `val/loss`), on the "
+        f"Value: the trial's best `{METRIC}` (cm; the planner's study: best `val/loss`) unless its "
+        "study says another score, on the "
         "validation split of the run's data. Seeds: the sampler seed of trial *k* is "
         "`SeedSequence([sampler seed, k])` (`hdril.sweep.study.trial_seed`), the same in every "
         "study of that sampler seed (an *enqueued* trial's values come from the recipe file "
         "named, `hdril sweep run --enqueue`); *training / split seed* are the trial's "
         "`seed_everything` and `data.split_seed`; *steps*: the optimiser steps its fit ran in "
-        "the trial's time (its `fit.json`).\n"
+        "the trial's time (its `fit.json`)." + rescored + "\n"
     )
     print("Closed-form baselines on the same validation split (fitted once, no seed):\n")
     print("| baseline | `val/err_cm/all` | data.split_seed / val_fraction |\n|---|---|---|")
@@ -95,8 +157,12 @@ def main(argv: list[str] | None = None) -> None:
         trials = study.trials
         keys = list(trials[0].params)
         best = study.best_trial.number
-        print(f"## {summary.study_name} (sampler seed {sampler_seed})\n")
+        maximize = study.direction == optuna.study.StudyDirection.MAXIMIZE
+        by_score = [_rescored(trials, score, maximize) for score in scores]
+        own = (study.user_attrs.get(SPACE_ATTR) or {}).get("score", "best")
+        print(f"## {summary.study_name} (sampler seed {sampler_seed}, score {own})\n")
         head = ["trial", "trial sampler seed", "training / split seed", "steps", "value"]
+        head += [f"by {score.spelling()}" for score in scores]
         head += [k.split(".")[-1] for k in keys]
         print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
         for t in trials:
@@ -107,7 +173,11 @@ def main(argv: list[str] | None = None) -> None:
                 stream = f"enqueued: `{t.user_attrs[ENQUEUED_FROM]}`"
             value = "—" if t.value is None else f"{t.value:.4g}"
             name = f"{t.number} **(best)**" if t.number == best else str(t.number)
-            row = [name, stream, _trial_seeds(t), _steps(t), value, *cells]
+            extra = []
+            for values, chosen in by_score:
+                text = f"{values[t.number]:.4g}" if t.number in values else "—"
+                extra.append(f"{text} (chooses)" if t.number == chosen else text)
+            row = [name, stream, _trial_seeds(t), _steps(t), value, *extra, *cells]
             print("| " + " | ".join(row) + " |")
         print()
 

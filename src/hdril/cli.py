@@ -419,6 +419,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         tune_storage=args.tune_storage,
         tune_workers=args.tune_workers,
         tune_prior=Path(args.tune_prior) if args.tune_prior else None,
+        tune_score=args.tune_score,
         pushes=args.pushes,
         recipes=Path(args.recipes) if args.recipes else None,
         progress_planner=args.progress_planner,
@@ -848,6 +849,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --tune, each family's study also tries the recipe another run tuned (its "
         "tuned/ folder, e.g. a related task's) as one of its TRIALS trials, so the study's best "
         "is at least as good on its metric (hdril sweep run --enqueue)",
+    )
+    rp.add_argument(
+        "--tune-score",
+        metavar="SPEC",
+        help="with --tune, how a trial's validations become its value: best (the default), "
+        "mean:K or median:K of its last K validations (hdril sweep run --score); a score other "
+        "than best names its own studies",
     )
     rp.add_argument(
         "--recipes",

@@ -179,6 +179,8 @@ class ReproduceRequest:
     tune_workers: int | None = None  # parallel trials of a study; None: ``jobs``
     # another run's tuned/ folder: each family's study tries that recipe as one of its trials
     tune_prior: Path | None = None
+    # how a trial's validations become its value (hdril.sweep.score); None: the space's
+    tune_score: str | None = None
     pushes: int | None = None  # push seed: every row evaluated a second time under pushes
     recipes: Path | None = None  # another run's tuned/ folder: its recipes instead of tuning
     progress_planner: bool = False  # also a planner with progress_input, and HDR-IL's row with it
@@ -233,6 +235,8 @@ class ReproduceRequest:
                 args += ["--tune-workers", str(self.tune_workers)]
             if self.tune_prior is not None:
                 args += ["--tune-prior", str(self.tune_prior)]
+            if self.tune_score is not None:
+                args += ["--tune-score", self.tune_score]
         if self.pushes is not None:
             args += ["--pushes", str(self.pushes)]
         if self.recipes is not None:
@@ -299,11 +303,22 @@ class ReproduceRequest:
             raise HdrilError(f"--tune-budget {self.tune_budget}: expected a positive DD:HH:MM:SS")
         if self.compare_only and self.tune is not None:
             raise HdrilError("--compare-only runs nothing; it excludes --tune")
-        tune_options = (self.tune_budget, self.tune_storage, self.tune_workers, self.tune_prior)
+        tune_options = (
+            self.tune_budget,
+            self.tune_storage,
+            self.tune_workers,
+            self.tune_prior,
+            self.tune_score,
+        )
         if self.tune is None and any(o is not None for o in tune_options):
             raise HdrilError(
-                "--tune-budget, --tune-storage, --tune-workers and --tune-prior need --tune TRIALS"
+                "--tune-budget, --tune-storage, --tune-workers, --tune-prior and --tune-score "
+                "need --tune TRIALS"
             )
+        if self.tune_score is not None:
+            from hdril.sweep.score import parse_score
+
+            parse_score(self.tune_score, "--tune-score")
         if self.tune_prior is not None and not self.tune_prior.is_dir():
             raise HdrilError(f"--tune-prior {self.tune_prior}: no such folder")
         if self.recipes is not None:
@@ -603,13 +618,20 @@ class Reproduction:
     def study_name(self, family: str) -> str:
         """One study per task, scale, data seed and family; a family's ``--family-config`` files
         add their contents' digest, so a shared storage never resumes a study whose trials
-        trained another network."""
+        trained another network, and a ``--tune-score`` other than the default its name
+        (``-median3``), so none whose values mean another measure."""
         req = self.request
         name = f"{req.task}-recipe-{family}-{req.scale}-data{req.seed}"
         configs = req.family_configs.get(family, ())
         if configs:
             digest = hashlib.sha256(b"\0".join(c.read_bytes() for c in configs)).hexdigest()
             name += f"-cfg{digest[:8]}"
+        if req.tune_score is not None:
+            from hdril.sweep.score import parse_score
+
+            score = parse_score(req.tune_score, "--tune-score")
+            if not score.is_default:
+                name += f"-{score.reduce}{score.last}"
         return name
 
     def tune(self) -> None:
@@ -645,6 +667,8 @@ class Reproduction:
             ]  # fmt: skip
             if req.tune_prior is not None:
                 run += ["--enqueue", str(req.tune_prior / f"{family}.yaml")]
+            if req.tune_score is not None:
+                run += ["--score", req.tune_score]
             best = ["sweep", "best", *common, "--params-only", "--overwrite"]
             best += ["--out", str(self.tuned_config(family))]
             for cmd in (run, best):

@@ -30,6 +30,7 @@ from lightning.pytorch import LightningModule, Trainer
 from lightning.pytorch.callbacks import BasePredictionWriter, Callback, ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.loggers import CSVLogger, Logger, TensorBoardLogger
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 from lightning.pytorch.utilities.rank_zero import rank_zero_info, rank_zero_warn
 
 from hdril import run_dirs
@@ -487,6 +488,9 @@ def run_cli(argv: list[str], callbacks: list[Callback] | None = None) -> HdrilCL
     return HdrilCLI(**kwargs)
 
 
+SIGTERM_STATUS = 128 + 15  # the shell's status of a process ended by SIGTERM
+
+
 def main(argv: list[str]) -> int:
     """Run ``fit|validate|test|predict`` with LightningCLI; returns the exit status.
 
@@ -496,6 +500,15 @@ def main(argv: list[str]) -> int:
     _renamed_metrics.clear()
     try:
         run_cli(list(argv), callbacks=[FiniteGuard()])
+    except SIGTERMException:
+        # Lightning stops a fit on SIGTERM by raising SystemExit with no code, which would
+        # read as success: a job scheduler's pre-emption, or a kill, must not mark the run done.
+        print(
+            "hdril: error: stopped by SIGTERM before the fit ended; the same command with "
+            "--ckpt_path last resumes it from its last checkpoint, if it wrote one",
+            file=sys.stderr,
+        )
+        return SIGTERM_STATUS
     except SystemExit as exc:
         code = exc.code
         status = code if isinstance(code, int) else (0 if code is None else 2)

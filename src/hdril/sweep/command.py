@@ -75,6 +75,13 @@ def add_sweep_parser(sub: Any) -> None:
         "hdril sweep best --params-only writes), e.g. the one a related task's study chose; "
         "not enqueued again once a trial holds it; repeatable",
     )
+    run.add_argument(
+        "--score",
+        metavar="SPEC",
+        help="how a trial's validations become its value, replacing the space file's: best "
+        "(default), mean:K or median:K of its last K validations; another score than the "
+        "study was made with is refused",
+    )
     _storage_args(run)
     run.set_defaults(func=cmd_sweep_run)
 
@@ -133,6 +140,7 @@ def cmd_sweep_run(args: argparse.Namespace) -> int:
         configs=tuple(args.config),
         overrides=parse_assignments(args.set),
         enqueue=tuple(args.enqueue),
+        score=args.score,
     )
     try:
         outcome = run_sweep(request)

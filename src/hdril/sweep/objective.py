@@ -9,7 +9,8 @@ The fit goes through :func:`hdril.training.run_cli`, the same LightningCLI as ``
 * optuna-integration's ``PyTorchLightningPruningCallback`` (it supports ``lightning.pytorch``)
   reports the metric each epoch and raises ``TrialPruned`` when the pruner says so.
 
-Outcomes: COMPLETE with the best metric over the epochs (the epoch ``best.ckpt`` holds); PRUNED;
+Outcomes: COMPLETE with the space's score of the trial's validations (by default the best, the
+epoch ``best.ckpt`` holds; :mod:`hdril.sweep.score`); PRUNED;
 FAIL with a ``failure`` attr for a diverged or out-of-memory trial, which ends that trial only.
 Errors that would repeat in every trial (a missing data file, a metric the model never logs)
 propagate and stop the worker with a clear message instead of burning the whole budget.
@@ -67,12 +68,6 @@ class TrialMonitor(L.Callback):
         self.metric = metric
         self.maximize = direction == "maximize"
         self.history: list[float] = []
-
-    @property
-    def best(self) -> float | None:
-        if not self.history:
-            return None
-        return max(self.history) if self.maximize else min(self.history)
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
         run_dir = Path(trainer.default_root_dir)  # HdrilCLI's run directory
@@ -172,12 +167,16 @@ class Objective:
                 f"trial {trial.number}: hdril fit rejected its arguments (exit status "
                 f"{exc.code}; the parser's message is above): {' '.join(argv)}"
             ) from None
-        if monitor.best is None:
+        if not monitor.history:
             raise HdrilError(
                 f"trial {trial.number}: no validation epoch ran, so there is no {self.space.metric}"
                 " to optimise (check trainer.limit_val_batches / check_val_every_n_epoch)"
             )
-        return monitor.best
+        score = self.space.score
+        if not score.is_default:
+            trial.set_user_attr(S.SCORE, score.spelling())
+            trial.set_user_attr(S.SCORE_READ, score.validations_read(monitor.history))
+        return score.of(monitor.history, monitor.maximize)
 
     def _failed(self, trial: optuna.Trial, reason: str) -> float:
         """Fail this trial only: NaN tells Optuna it failed, the attr says why (it counts)."""

@@ -75,7 +75,8 @@ def best_config(
     direction = study.direction.name.lower()
     lines = [
         f"Best trial of study {study.study_name} ({direction} {space['metric']}):",
-        f"trial {trial.number}, {space['metric']} = {trial.value:.6g}.",
+        f"trial {trial.number}, {space['metric']} = {trial.value:.6g}"
+        + (f" (score {space['score']})." if "score" in space else "."),
         (
             "Only the searched values (an overlay: hdril fit -c MODEL.yaml -c THIS):"
             if params_only
@@ -134,6 +135,7 @@ class StudySummary:
     direction: str
     metric: str
     counts: dict[str, int]
+    score: str = "best"  # how a trial's validations became its value (hdril.sweep.score)
     best_number: int | None = None
     best_value: float | None = None
     best_params: dict[str, Any] = field(default_factory=dict)
@@ -197,6 +199,7 @@ def summarize(study: Study) -> StudySummary:
         study=study.study_name,
         direction=study.direction.name.lower(),
         metric=str(space.get("metric", "value")),
+        score=str(space.get("score", "best")),
         counts=counts,
         trials_per_hour=_trials_per_hour(trials),
     )
@@ -218,7 +221,7 @@ def render_summary(summary: StudySummary) -> Any:
     head = Table(title=f"study {summary.study}", show_header=False, title_justify="left")
     head.add_column("field", style="bold")
     head.add_column("value")
-    head.add_row("objective", f"{summary.direction} {summary.metric}")
+    head.add_row("objective", f"{summary.direction} {summary.metric} (score {summary.score})")
     head.add_row("trials", ", ".join(f"{n} {state}" for state, n in summary.counts.items()))
     if summary.best_number is not None:
         head.add_row("best value", f"{summary.best_value:.6g} (trial {summary.best_number})")

@@ -5,6 +5,8 @@ A space is a YAML file::
     base: conf/table_lift/resint_multi.yaml   # the config every trial modifies
     metric: val/err_cm/all                     # logged by the model each validation epoch
     direction: minimize
+    score: best                                # or mean:K / median:K of the last K
+                                               # validations (hdril.sweep.score)
     study: table_lift-multi                    # default study name (--study overrides)
     sampler: {name: tpe, seed: 0}              # tpe | random, other keys go to the sampler
     pruner: {name: median, n_warmup_steps: 3}  # median | percentile | successive_halving |
@@ -39,6 +41,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from hdril.errors import HdrilError
+from hdril.sweep.score import TrialScore, parse_score
 
 Kind = Literal["float", "int", "categorical"]
 Direction = Literal["minimize", "maximize"]
@@ -53,6 +56,7 @@ _FIELDS = (
     "study",
     "metric",
     "direction",
+    "score",
     "sampler",
     "pruner",
     "trial_configs",
@@ -118,6 +122,7 @@ class SearchSpace:
     params: tuple[Param, ...]
     metric: str = "val/err_cm/all"
     direction: Direction = "minimize"
+    score: TrialScore = field(default_factory=TrialScore)
     study: str | None = None
     description: str = ""
     sampler: Mapping[str, Any] = field(default_factory=lambda: {"name": "tpe", "seed": 0})
@@ -137,13 +142,20 @@ class SearchSpace:
         return f"{path.parent.name}-{path.stem}" if path.parent.name else path.stem
 
     def definition(self) -> dict[str, Any]:
-        """What makes two runs the same study: compared on resume, stored as a study attr."""
-        return {
+        """What makes two runs the same study: compared on resume, stored as a study attr.
+
+        The score is left out when it is the default, so studies made before it existed still
+        resume; any other score makes a different study (its trials' values mean another
+        thing)."""
+        out: dict[str, Any] = {
             "base": self.base,
             "metric": self.metric,
             "direction": self.direction,
             "params": {p.key: p.as_dict() for p in self.params},
         }
+        if not self.score.is_default:
+            out["score"] = self.score.spelling()
+        return out
 
     def search_settings(self) -> dict[str, Any]:
         """Search-only settings (stored with the study; not part of the exported config)."""
@@ -304,6 +316,7 @@ def parse_space(data: Any, source: str) -> SearchSpace:
     direction = data.get("direction", "minimize")
     if direction not in ("minimize", "maximize"):
         raise HdrilError(f"{source}: 'direction' must be minimize or maximize, got {direction!r}")
+    score = parse_score(data.get("score"), f"{source}: score")
     study = data.get("study")
     if study is not None:
         if not isinstance(study, str):
@@ -338,6 +351,7 @@ def parse_space(data: Any, source: str) -> SearchSpace:
         params=tuple(params.values()),
         metric=metric,
         direction=direction,
+        score=score,
         study=study,
         description=str(description),
         sampler=_named(data.get("sampler"), f"{source}: sampler", SAMPLERS, "tpe"),

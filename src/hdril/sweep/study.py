@@ -38,6 +38,8 @@ TASK = "task"
 CONFIG = "config"
 FIT_ARGS = "fit_args"
 WORKER = "worker"
+SCORE = "score"  # how the value was reduced from the validations, where not the best one
+SCORE_READ = "score_validations"  # how many validations that score read
 # Study user attrs.
 SPACE_ATTR = "hdril_space"
 SEARCH_ATTR = "hdril_search"
@@ -221,7 +223,13 @@ def open_study(
         if base_text is not None:
             study.set_user_attr(BASE_TEXT_ATTR, base_text)
     elif stored != wanted:
-        changed = sorted(k for k in wanted if stored.get(k) != wanted.get(k))
+        changed = sorted(k for k in {*wanted, *stored} if stored.get(k) != wanted.get(k))
+        if changed == ["score"]:
+            raise HdrilError(
+                f"study {name!r} scores its trials by {stored.get('score', 'best')}, not "
+                f"{wanted.get('score', 'best')}: its values would mix two measures; resume it "
+                "with its own score, or pass another --study"
+            )
         raise HdrilError(
             f"study {name!r} was made from a different space ({', '.join(changed)} differ "
             f"from {space.source}); resume it with the space it was made from, or pass another "

@@ -27,6 +27,7 @@ from typing import Any
 from hdril.errors import HdrilError
 from hdril.run_dirs import study_root
 from hdril.sweep.recipes import enqueue_recipes, read_recipe
+from hdril.sweep.score import parse_score
 from hdril.sweep.space import SearchSpace, check_config_keys, check_study_name, load_space
 from hdril.sweep.storage import default_storage, describe, normalize_url, open_storage
 
@@ -48,6 +49,7 @@ class SweepRequest:
     configs: Sequence[str] = ()  # more -c files for every trial (not exported)
     overrides: Mapping[str, Any] = field(default_factory=dict)  # --set KEY=VALUE (not exported)
     enqueue: Sequence[str] = ()  # recipe files tried as trials before sampling (--enqueue)
+    score: str | None = None  # --score: replaces the space file's (hdril.sweep.score)
 
     @property
     def storage_url(self) -> str:
@@ -126,6 +128,8 @@ def _trial_environment(threads: int | None) -> Any:
 
 def _space_and_name(request: SweepRequest) -> tuple[SearchSpace, str]:
     space = load_space(request.space)
+    if request.score is not None:
+        space = replace(space, score=parse_score(request.score, "--score"))
     return space, check_study_name(request.study or space.default_study_name())
 
 
