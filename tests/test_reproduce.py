@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import shlex
 import shutil
+import signal
+import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +21,15 @@ from hdril import run_dirs
 from hdril.cli import main as hdril
 from hdril.errors import HdrilError
 from hdril.models.catalog import BASELINE_ROWS, CATALOG, TABLE_2
-from hdril.reproduce import ReproduceRequest, Reproduction, available_baselines, available_variants
+from hdril.reproduce import (
+    ReproduceRequest,
+    Reproduction,
+    Stopped,
+    _run,
+    available_baselines,
+    available_variants,
+    stop_children,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
@@ -1035,3 +1048,80 @@ def test_a_failed_fit_is_reported_and_its_evaluations_never_run(tmp_path: Path) 
     with pytest.raises(HdrilError, match=r"fit_planner\.log"):
         run.train_and_evaluate()
     assert "hdr_il" not in evaluated, "HDR-IL reads the planner that failed"
+
+
+def test_sigterm_stops_every_running_command_and_keeps_nothing_running(tmp_path: Path) -> None:
+    """SIGTERM to ``hdril reproduce`` used to end it at once, its fits left running as orphans:
+    a later run of the same command then trained into run directories they still wrote. Now it
+    stops like Ctrl-C: every running command is sent SIGTERM (a fit exits non-zero, so it is
+    not marked trained), nothing queued starts, and ``Stopped`` carries the shell's status."""
+    run = _overlap_run(tmp_path, jobs=2)
+    started = threading.Event()
+    pids: list[int] = []
+
+    def fit(name: str, threads: int, seed: int | None = None) -> None:
+        marker = tmp_path / f"{name}-{seed}.pid"
+        sleeper = f"import os, time; open({str(marker)!r}, 'w').write(str(os.getpid())); "
+        sleeper += "time.sleep(120)"
+        threading.Timer(0.5, started.set).start()
+        _run([sys.executable, "-c", sleeper], tmp_path / "logs" / f"{name}.log", threads)
+
+    def terminate_self() -> None:
+        started.wait(timeout=30)
+        time.sleep(1.0)  # both slots' sleepers are up
+        pids.extend(int(p.read_text()) for p in tmp_path.glob("*.pid"))
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    evaluated: list[str] = []
+    run._fit = fit  # type: ignore[method-assign]
+    run._evaluate_unit = lambda unit: evaluated.append(unit[0])  # type: ignore[method-assign]
+    handler = signal.getsignal(signal.SIGTERM)
+    killer = threading.Thread(target=terminate_self)
+    killer.start()
+    with pytest.raises(Stopped) as stopped:
+        run.train_and_evaluate()
+    killer.join()
+    assert stopped.value.code == 143
+    assert len(pids) == 2
+    for pid in pids:  # ended, not orphaned
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    assert len(list(tmp_path.glob("*.pid"))) == 2, "the queued fits never started"
+    assert not evaluated
+    assert signal.getsignal(signal.SIGTERM) is handler  # the handler is put back
+
+
+def test_stop_children_kills_what_ignores_sigterm(tmp_path: Path) -> None:
+    stubborn = "import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); time.sleep(60)"
+    failures: list[BaseException] = []
+
+    def call() -> None:
+        try:
+            _run([sys.executable, "-c", stubborn], tmp_path / "stubborn.log", 1)
+        except HdrilError as exc:
+            failures.append(exc)
+
+    caller = threading.Thread(target=call)
+    caller.start()
+    time.sleep(1.0)
+    assert stop_children(grace_s=1.0) == 1
+    caller.join(timeout=10)
+    assert not caller.is_alive()
+    assert "command failed (-9)" in str(failures[0])  # a stopped command is a failed one
+    assert stop_children() == 0
+
+
+@pytest.mark.parametrize(("raised", "status"), [(Stopped(143), 143), (KeyboardInterrupt(), 130)])
+def test_an_interrupted_reproduce_says_how_to_resume(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys, raised: BaseException, status: int
+) -> None:
+    def run(self: Reproduction) -> Path:
+        raise raised
+
+    monkeypatch.setattr(Reproduction, "run", run)
+    out = tmp_path / "out"
+    args = ["reproduce", "--task", "table_lift", "--scale", "small", "--out", str(out), "--quiet"]
+    assert hdril(args) == status
+    err = capsys.readouterr().err
+    assert f"interrupted: {out} keeps every finished fit and evaluation" in err
+    assert "run the same command to resume" in err and "Traceback" not in err

@@ -372,7 +372,7 @@ def cmd_planner_states(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from hdril.reproduce import ReproduceRequest, Reproduction
+    from hdril.reproduce import ReproduceRequest, Reproduction, Stopped
 
     out = Path(args.out) if args.out else Path("runs/reproduce") / f"{args.task}-{args.scale}"
     budgets = {}
@@ -439,7 +439,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         def step(done: int, total: int, label: str) -> None:
             progress.update(bar, completed=done, total=total, description=f"reproduce: {label}")
 
-        Reproduction(request, step=step).run()  # print() goes above the live bar
+        try:
+            Reproduction(request, step=step).run()  # print() goes above the live bar
+        except (KeyboardInterrupt, Stopped) as exc:
+            progress.stop()
+            print(
+                f"interrupted: {request.out} keeps every finished fit and evaluation, and each "
+                "stopped fit its checkpoints; run the same command to resume",
+                file=sys.stderr,
+            )
+            return exc.code if isinstance(exc, Stopped) else 130
     return 0
 
 

@@ -32,10 +32,12 @@ run on other machines and copied into ``eval/``) and names, with their commands,
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import os
 import shlex
+import signal
 import subprocess
 import sys
 import threading
@@ -448,6 +450,12 @@ def threads_per_process(processes: int) -> int:
     return min(share, int(cap)) if cap.isdigit() and int(cap) > 0 else share
 
 
+# The commands running now, in any slot: stopped with the run, so that none outlives it and a
+# later run of the same command never trains into a run directory another process still writes.
+_children: set[subprocess.Popen] = set()
+_children_lock = threading.Lock()
+
+
 def _run(cmd: list[str], log: Path, threads: int) -> None:
     """Run one command with its output in ``log``; a failure names the log."""
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))
@@ -456,10 +464,58 @@ def _run(cmd: list[str], log: Path, threads: int) -> None:
     with log.open("a") as handle:
         handle.write(f"$ {shlex.join(cmd)}\n")
         handle.flush()
-        code = subprocess.call(cmd, stdout=handle, stderr=subprocess.STDOUT, env=env)
+        process = subprocess.Popen(cmd, stdout=handle, stderr=subprocess.STDOUT, env=env)
+        with _children_lock:
+            _children.add(process)
+        try:
+            code = process.wait()
+        finally:
+            with _children_lock:
+                _children.discard(process)
     if code != 0:
         tail = log.read_text().splitlines()[-15:]
         raise HdrilError(f"command failed ({code}); see {log}:\n  " + "\n  ".join(tail))
+
+
+def stop_children(grace_s: float = 60.0) -> int:
+    """SIGTERM every command still running (a fit ends with its checkpoints kept, and exits
+    non-zero, so it is not marked trained), then SIGKILL any still running after ``grace_s``.
+    Returns how many were stopped."""
+    with _children_lock:
+        running = [p for p in _children if p.poll() is None]
+    for process in running:
+        process.terminate()
+    deadline = time.monotonic() + grace_s
+    for process in running:
+        try:
+            process.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+    return len(running)
+
+
+class Stopped(SystemExit):
+    """``hdril reproduce`` itself received SIGTERM."""
+
+
+@contextlib.contextmanager
+def _sigterm_stops() -> Any:
+    """While this runs, SIGTERM raises :class:`Stopped` in the main thread, as Ctrl-C raises
+    ``KeyboardInterrupt``, instead of ending the process at once with its commands left
+    running. Only the main thread can install a handler; elsewhere nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, frame: Any) -> None:
+        raise Stopped(128 + signum)
+
+    before = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, before)
 
 
 def _after(pool: ThreadPoolExecutor, deps: list[Future], fn: Callable, *args: Any) -> Future:
@@ -856,20 +912,36 @@ class Reproduction:
         jobs = max(1, min(self.request.jobs, len(fits) + len(todo)))
         threads = threads_per_process(jobs)
         fit_of_checkpoint = {str(run_dirs.checkpoint(self.run_dir(*f))): f for f in fits}
-        with ThreadPoolExecutor(jobs) as pool:
-            trained = {f: pool.submit(self._fit, f[0], threads, f[1]) for f in fits}
-            evaluated = [
-                _after(
-                    pool,
-                    [trained[fit_of_checkpoint[a]] for a in unit[1] if a in fit_of_checkpoint],
-                    self._evaluate_unit,
-                    unit,
-                )
-                for unit in units
-            ]
-            for future in trained.values():
-                future.result()  # a failed fit is reported as such, not by its evaluations
-            return [future.result() for future in evaluated]
+        pool = ThreadPoolExecutor(jobs)
+        try:
+            with _sigterm_stops():
+                trained = {f: pool.submit(self._fit, f[0], threads, f[1]) for f in fits}
+                evaluated = [
+                    _after(
+                        pool,
+                        [trained[fit_of_checkpoint[a]] for a in unit[1] if a in fit_of_checkpoint],
+                        self._evaluate_unit,
+                        unit,
+                    )
+                    for unit in units
+                ]
+                for future in trained.values():
+                    future.result()  # a failed fit is reported as such, not by its evaluations
+                return [future.result() for future in evaluated]
+        except Exception:
+            # A unit failed: nothing queued starts; what runs ends first, its work kept.
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        except BaseException:
+            # Ctrl-C or SIGTERM: nothing queued starts, and what runs is stopped (a fit keeps its
+            # checkpoints and is resumed by the next run of this command).
+            pool.shutdown(wait=False, cancel_futures=True)
+            stopped = stop_children()
+            if stopped:
+                self.say(f"stopped {stopped} running command(s); run the same command to resume")
+            raise
+        finally:
+            pool.shutdown(wait=True)
 
     # -- evaluation ----------------------------------------------------------------------------
     def evaluations(self) -> list[tuple[str, list[str]]]:
