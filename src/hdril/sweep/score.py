@@ -60,12 +60,6 @@ class TrialScore:
         """The form :func:`parse_score` reads back: ``best``, ``mean:3``, ``median:3``."""
         return "best" if self.reduce == "best" else f"{self.reduce}:{self.last}"
 
-    def describe(self, metric: str) -> str:
-        """In words, for listings: what the trial's value is."""
-        if self.reduce == "best":
-            return f"the trial's best `{metric}`"
-        return f"the {self.reduce} of the trial's last {self.last} `{metric}` validations"
-
     def validations_read(self, history: Sequence[float]) -> int:
         """How many of ``history``'s values the score reads."""
         return len(history) if self.last is None else min(self.last, len(history))
