@@ -1125,3 +1125,33 @@ def test_an_interrupted_reproduce_says_how_to_resume(
     err = capsys.readouterr().err
     assert f"interrupted: {out} keeps every finished fit and evaluation" in err
     assert "run the same command to resume" in err and "Traceback" not in err
+
+
+def test_sigterm_while_tuning_stops_the_study_too(tmp_path: Path) -> None:
+    """The same before any fit: a generation or a recipe study that runs when SIGTERM comes is
+    stopped with ``hdril reproduce``, not left running."""
+    run = _overlap_run(tmp_path, jobs=1)
+    marker = tmp_path / "study.pid"
+    sleeper = f"import os, time; open({str(marker)!r}, 'w').write(str(os.getpid())); "
+    sleeper += "time.sleep(120)"
+
+    def tune() -> None:
+        _run([sys.executable, "-c", sleeper], tmp_path / "logs" / "tune.log", 1)
+
+    def terminate_self() -> None:
+        for _ in range(300):
+            if marker.is_file() and marker.read_text():
+                break
+            time.sleep(0.1)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    run.generate = lambda: None  # type: ignore[method-assign]
+    run.tune = tune  # type: ignore[method-assign]
+    run.train_and_evaluate = lambda: pytest.fail("no fit after a stop")  # type: ignore[method-assign]
+    killer = threading.Thread(target=terminate_self)
+    killer.start()
+    with pytest.raises(Stopped):
+        run.run()
+    killer.join()
+    with pytest.raises(ProcessLookupError):
+        os.kill(int(marker.read_text()), 0)

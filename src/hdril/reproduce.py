@@ -469,6 +469,9 @@ def _run(cmd: list[str], log: Path, threads: int) -> None:
             _children.add(process)
         try:
             code = process.wait()
+        except BaseException:  # Ctrl-C or SIGTERM while this thread waits: the command too
+            _end(process, STOP_GRACE_S)
+            raise
         finally:
             with _children_lock:
                 _children.discard(process)
@@ -477,7 +480,22 @@ def _run(cmd: list[str], log: Path, threads: int) -> None:
         raise HdrilError(f"command failed ({code}); see {log}:\n  " + "\n  ".join(tail))
 
 
-def stop_children(grace_s: float = 60.0) -> int:
+STOP_GRACE_S = 60.0  # how long a stopped command may take to end before it is killed
+
+
+def _end(process: subprocess.Popen, grace_s: float) -> None:
+    """SIGTERM, then SIGKILL if it has not ended after ``grace_s``; reaped either way."""
+    if process.poll() is not None:
+        return
+    process.terminate()
+    try:
+        process.wait(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
+def stop_children(grace_s: float = STOP_GRACE_S) -> int:
     """SIGTERM every command still running (a fit ends with its checkpoints kept, and exits
     non-zero, so it is not marked trained), then SIGKILL any still running after ``grace_s``.
     Returns how many were stopped."""
@@ -487,11 +505,7 @@ def stop_children(grace_s: float = 60.0) -> int:
         process.terminate()
     deadline = time.monotonic() + grace_s
     for process in running:
-        try:
-            process.wait(timeout=max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+        _end(process, max(0.0, deadline - time.monotonic()))
     return len(running)
 
 
@@ -1164,9 +1178,16 @@ class Reproduction:
             units, dirs, missing = self.recorded_units()
         else:
             self.out.mkdir(parents=True, exist_ok=True)
-            self.generate()
-            self.tune()
-            units = self.train_and_evaluate()
+            with _sigterm_stops():
+                try:
+                    self.generate()
+                    self.tune()
+                    units = self.train_and_evaluate()
+                except (KeyboardInterrupt, Stopped):
+                    stopped = stop_children()  # a generation or a study still running
+                    if stopped:
+                        self.say(f"stopped {stopped} running command(s)")
+                    raise
             dirs = [str(self.out / "eval" / name) for name, _ in self.evaluations()]
         from hdril.eval.seeds import SeedResult, aggregate, seed_table
 
