@@ -483,11 +483,13 @@ def _run(cmd: list[str], log: Path, threads: int) -> None:
 STOP_GRACE_S = 60.0  # how long a stopped command may take to end before it is killed
 
 
-def _end(process: subprocess.Popen, grace_s: float) -> None:
-    """SIGTERM, then SIGKILL if it has not ended after ``grace_s``; reaped either way."""
+def _end(process: subprocess.Popen, grace_s: float, signalled: bool = False) -> None:
+    """SIGTERM (unless ``signalled`` already), then SIGKILL if it has not ended after
+    ``grace_s``; reaped either way."""
     if process.poll() is not None:
         return
-    process.terminate()
+    if not signalled:
+        process.terminate()
     try:
         process.wait(timeout=grace_s)
     except subprocess.TimeoutExpired:
@@ -505,7 +507,7 @@ def stop_children(grace_s: float = STOP_GRACE_S) -> int:
         process.terminate()
     deadline = time.monotonic() + grace_s
     for process in running:
-        _end(process, max(0.0, deadline - time.monotonic()))
+        _end(process, max(0.0, deadline - time.monotonic()), signalled=True)
     return len(running)
 
 

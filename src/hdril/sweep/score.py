@@ -79,8 +79,6 @@ class TrialScore:
 def parse_score(value: object, where: str = "score") -> TrialScore:
     """A score from its spelling (``best``, ``mean:K``, ``median:K``), or an error naming
     ``where``."""
-    if isinstance(value, TrialScore):
-        return value
     if value is None:
         return TrialScore()
     if not isinstance(value, str):
