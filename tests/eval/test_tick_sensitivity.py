@@ -88,8 +88,7 @@ def test_the_weight_gain_of_a_linear_map_follows_its_norm_and_leaves_it_unchange
     def decode(latent: torch.Tensor) -> torch.Tensor:
         return linear(latent)[:, None, :]
 
-    with torch.no_grad():
-        gain = weight_gain(decode, linear, z, 1e-2, 3, torch.Generator().manual_seed(0))
+    gain = weight_gain(decode, linear, z, 1e-2, 3, torch.Generator().manual_seed(0))
     assert gain.numpy() == pytest.approx([2.0 * (3.0 + 1.0) / 2], rel=1e-5)
     assert linear.weight.item() == -2.0
 

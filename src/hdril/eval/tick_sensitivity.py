@@ -152,18 +152,19 @@ def weight_gain(decode: Decode, decoder: nn.Module, z: Tensor, epsilon: float,
     tensors is displaced along a random direction by ``epsilon`` times its norm, over
     ``epsilon``, (steps,); the weights are restored afterwards."""
     params = [p for p in decoder.parameters() if p.numel()]
-    base = decode(z)
-    total = torch.zeros(base.shape[1], dtype=torch.float64)
-    for _ in range(directions):
-        saved = [p.detach().clone() for p in params]
-        try:
-            for p in params:
-                u = torch.randn(p.shape, generator=generator)
-                p.add_(u * (epsilon * p.norm() / u.norm().clamp_min(1e-12)))
-            total += _tick_distance(decode(z), base).double() / epsilon
-        finally:
-            for p, value in zip(params, saved, strict=True):
-                p.copy_(value)
+    with torch.no_grad():  # the weights are moved in place
+        base = decode(z)
+        total = torch.zeros(base.shape[1], dtype=torch.float64)
+        for _ in range(directions):
+            saved = [p.detach().clone() for p in params]
+            try:
+                for p in params:
+                    u = torch.randn(p.shape, generator=generator)
+                    p.add_(u * (epsilon * p.norm() / u.norm().clamp_min(1e-12)))
+                total += _tick_distance(decode(z), base).double() / epsilon
+            finally:
+                for p, value in zip(params, saved, strict=True):
+                    p.copy_(value)
     return total / directions
 
 
