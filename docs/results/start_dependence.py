@@ -48,8 +48,11 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="write STEM.md and STEM.json")
     parser.add_argument("--ticks", action="store_true", help="tick sensitivity instead")
     parser.add_argument("--limit", type=int, help="with --ticks: the first N demos only")
-    parser.add_argument("--epsilon", type=float, default=1e-3, help="with --ticks: the step")
+    parser.add_argument("--epsilon", type=float, help="with --ticks: the step (1e-3)")
     args = parser.parse_args()
+    if not args.ticks and (args.limit is not None or args.epsilon is not None):
+        raise SystemExit("error: --limit and --epsilon apply to --ticks only")
+    args.epsilon = 1e-3 if args.epsilon is None else args.epsilon
     rows: dict[str, dict[str, float]] = {}
     for item in args.checkpoints:
         name, sep, path = item.partition("=")

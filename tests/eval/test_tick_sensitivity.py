@@ -139,6 +139,9 @@ def test_a_trained_single_model_is_measured_and_bad_requests_refused(
     assert record["rows"]["a"] == pytest.approx(tick_sensitivity(table_lift_test, single, limit=3))
     assert record["limit"] == 3 and record["epsilon"] == 1e-3
     assert stem.with_suffix(".md").read_text().startswith("Tick sensitivity of each")
+    monkeypatch.setattr(sys, "argv", [*argv[:3], "--limit", "3"])
+    with pytest.raises(SystemExit, match=r"--limit and --epsilon apply to --ticks only"):
+        runpy.run_path(str(script), run_name="__main__")
     monkeypatch.setattr(sys, "argv", [*argv[:3], f"b={multi}", "--ticks"])
     with pytest.raises(SystemExit, match=r"error: .*not a single dynamics model"):
         runpy.run_path(str(script), run_name="__main__")
