@@ -18,7 +18,7 @@ from pathlib import Path
 
 from hdril.errors import HdrilError
 from hdril.eval.start_dependence import start_dependence
-from hdril.eval.tick_sensitivity import tick_sensitivity
+from hdril.eval.tick_sensitivity import DEFAULT_EPSILON, tick_sensitivity
 
 
 def markdown(test: Path, rows: dict[str, dict[str, float]], ticks: bool = False) -> str:
@@ -48,11 +48,11 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="write STEM.md and STEM.json")
     parser.add_argument("--ticks", action="store_true", help="tick sensitivity instead")
     parser.add_argument("--limit", type=int, help="with --ticks: the first N demos only")
-    parser.add_argument("--epsilon", type=float, help="with --ticks: the step (1e-3)")
+    parser.add_argument("--epsilon", type=float, help=f"with --ticks: the step ({DEFAULT_EPSILON})")
     args = parser.parse_args()
     if not args.ticks and (args.limit is not None or args.epsilon is not None):
         raise SystemExit("error: --limit and --epsilon apply to --ticks only")
-    args.epsilon = 1e-3 if args.epsilon is None else args.epsilon
+    args.epsilon = DEFAULT_EPSILON if args.epsilon is None else args.epsilon
     rows: dict[str, dict[str, float]] = {}
     for item in args.checkpoints:
         name, sep, path = item.partition("=")

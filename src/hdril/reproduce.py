@@ -1180,16 +1180,12 @@ class Reproduction:
             units, dirs, missing = self.recorded_units()
         else:
             self.out.mkdir(parents=True, exist_ok=True)
+            # a generation or study running when it comes is ended by ``_run``, the fits and
+            # evaluations by ``train_and_evaluate``
             with _sigterm_stops():
-                try:
-                    self.generate()
-                    self.tune()
-                    units = self.train_and_evaluate()
-                except (KeyboardInterrupt, Stopped):
-                    stopped = stop_children()  # a generation or a study still running
-                    if stopped:
-                        self.say(f"stopped {stopped} running command(s)")
-                    raise
+                self.generate()
+                self.tune()
+                units = self.train_and_evaluate()
             dirs = [str(self.out / "eval" / name) for name, _ in self.evaluations()]
         from hdril.eval.seeds import SeedResult, aggregate, seed_table
 

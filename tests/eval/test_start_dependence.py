@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from hdril.errors import HdrilError
-from hdril.eval.start_dependence import spread, start_dependence, variation_explained
+from hdril.eval.start_dependence import (
+    common_ticks,
+    spread,
+    start_dependence,
+    variation_explained,
+)
 from hdril.training import main as lightning
 from tests.conftest import fit_tiny, make_dataset
 
@@ -66,6 +71,14 @@ def test_primitives_without_a_shared_tick_or_variation_are_left_out() -> None:
     primitive[0, 4:] = 0  # one demo never runs carry: no tick where every demo does
     target[:, :4] = 0.0  # reach identical for every start: nothing to explain
     assert variation_explained(target, target, primitive, NAMES) == {}
+
+
+def test_common_ticks_are_those_every_demo_spends_in_the_primitive() -> None:
+    primitive = np.array([[0, 0, 1, 1, 2], [0, 1, 1, 1, 1]])
+    ticks = common_ticks(primitive, ("reach", "carry", "drop", "never"))
+    assert set(ticks) == {"reach", "carry"}
+    assert ticks["reach"].tolist() == [0]
+    assert ticks["carry"].tolist() == [2, 3]
 
 
 def test_mismatched_shapes_are_named() -> None:

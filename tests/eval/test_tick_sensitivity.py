@@ -14,9 +14,9 @@ from torch import nn
 
 from hdril.data.reader import open_dataset
 from hdril.errors import HdrilError
+from hdril.eval.start_dependence import common_ticks
 from hdril.eval.tick_sensitivity import (
     Decoding,
-    common_ticks,
     error_split,
     latent_gain,
     tick_sensitivity,
@@ -51,14 +51,6 @@ def test_an_offset_is_all_bias_and_a_centred_error_all_start() -> None:
         error_split(target[:1], target[:1])
     with pytest.raises(HdrilError, match=r"the same"):
         error_split(target[:, :5], target)
-
-
-def test_common_ticks_are_those_every_demo_spends_in_the_primitive() -> None:
-    primitive = np.array([[0, 0, 1, 1, 2], [0, 1, 1, 1, 1]])
-    ticks = common_ticks(primitive, ("reach", "carry", "drop", "never"))
-    assert set(ticks) == {"reach", "carry"}
-    assert ticks["reach"].tolist() == [0]
-    assert ticks["carry"].tolist() == [2, 3]
 
 
 def test_a_uniform_motion_has_its_speed_from_the_tick_before() -> None:
@@ -172,7 +164,8 @@ def test_the_read_out_input_is_what_the_read_out_turns_into_the_prediction(
         states.shape[0], model.hparams.hidden_size, generator=torch.Generator().manual_seed(0)
     )
     with torch.no_grad():
-        hidden = decode.readout_input(z)
+        positions, hidden = decode.with_readout_input(z)
+        torch.testing.assert_close(positions, decode(z))
         assert hidden.shape[:2] == (states.shape[0], decode.steps)
         torch.testing.assert_close(net.decoder.fc(hidden), net.decoder(z, decode.steps))
     out = tick_sensitivity(table_lift_test, ckpt, directions=1)

@@ -38,6 +38,17 @@ from hdril.models.loading import load_checkpoint
 from hdril.models.net import DynamicsNet
 
 
+def common_ticks(primitive: np.ndarray, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """Per primitive name, the ticks (indices) at which every demo (row of ``primitive``, (N, T)
+    labels) runs it; names without such a tick are left out."""
+    out: dict[str, np.ndarray] = {}
+    for p, name in enumerate(names):
+        ticks = np.flatnonzero((primitive == p).all(axis=0))
+        if ticks.size:
+            out[name] = ticks
+    return out
+
+
 def variation_explained(
     pred: np.ndarray, target: np.ndarray, primitive: np.ndarray, names: Sequence[str]
 ) -> dict[str, float]:
@@ -50,10 +61,7 @@ def variation_explained(
             f"{primitive.shape} do not match"
         )
     out: dict[str, float] = {}
-    for p, name in enumerate(names):
-        ticks = np.flatnonzero((primitive == p).all(axis=0))
-        if ticks.size == 0:
-            continue
+    for name, ticks in common_ticks(primitive, names).items():
         t, y = target[:, ticks], pred[:, ticks]
         demonstrated = float(((t - t.mean(axis=0)) ** 2).sum())
         if demonstrated == 0.0:

@@ -46,10 +46,13 @@ from torch import Tensor, nn
 from hdril.data.reader import open_dataset
 from hdril.errors import HdrilError
 from hdril.eval.latent_trace import check_shape, single_net
+from hdril.eval.start_dependence import common_ticks
 from hdril.models.base import DynamicsModel
 from hdril.models.loading import load_checkpoint
 from hdril.models.metrics import METRES_TO_CM
 from hdril.models.net import DynamicsNet
+
+DEFAULT_EPSILON = 1e-3  # the finite differences' step, latent units or a fraction of a norm
 
 
 def error_split(pred: np.ndarray, target: np.ndarray) -> tuple[float, float]:
@@ -68,17 +71,6 @@ def error_split(pred: np.ndarray, target: np.ndarray) -> tuple[float, float]:
     return bias, start
 
 
-def common_ticks(primitive: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """Per primitive name, the ticks (indices) at which every demo runs it; names without such a
-    tick are left out."""
-    out: dict[str, np.ndarray] = {}
-    for p, name in enumerate(names):
-        ticks = np.flatnonzero((primitive == p).all(axis=0))
-        if ticks.size:
-            out[name] = ticks
-    return out
-
-
 Decode = Callable[[Tensor], Tensor]
 
 
@@ -91,7 +83,7 @@ def tick_speed(positions: np.ndarray, before: np.ndarray) -> np.ndarray:
 
 class Decoding:
     """The decoded gripper positions (N, steps, D) in cm of given latents for fixed starts;
-    ``readout_input`` decodes and returns what the decoder's read-out stack ``fc`` read
+    ``with_readout_input`` also returns what the decoder's read-out stack ``fc`` read
     (N, steps, H), whether it reads the whole sequence at once or one tick at a time."""
 
     def __init__(self, model: DynamicsModel, net: DynamicsNet, states: Tensor) -> None:
@@ -107,7 +99,8 @@ class Decoding:
             pred = pred + self.offset
         return self.model.denormalize(pred)[..., self.positions] * METRES_TO_CM
 
-    def readout_input(self, z: Tensor) -> Tensor:
+    def with_readout_input(self, z: Tensor) -> tuple[Tensor, Tensor]:
+        """``self(z)`` and, from the same decoding, the read-out's input (N, steps, H)."""
         readout = getattr(self.net.decoder, "fc", None)
         if not isinstance(readout, nn.Module):
             raise HdrilError(
@@ -117,7 +110,7 @@ class Decoding:
         seen: list[Tensor] = []
         hook = readout.register_forward_pre_hook(lambda _, args: seen.append(args[0]))
         try:
-            self.net.decoder(z, self.steps)
+            positions = self(z)
         finally:
             hook.remove()
         states = torch.cat([s.reshape(z.shape[0], -1, s.shape[-1]) for s in seen], dim=1)
@@ -125,7 +118,7 @@ class Decoding:
             raise HdrilError(
                 f"the read-out read {states.shape[1]} ticks of a {self.steps}-tick decoding"
             )
-        return states
+        return positions, states
 
 
 def _tick_distance(a: Tensor, b: Tensor) -> Tensor:
@@ -134,10 +127,11 @@ def _tick_distance(a: Tensor, b: Tensor) -> Tensor:
 
 
 def latent_gain(decode: Decode, z: Tensor, epsilon: float, directions: int,
-                generator: torch.Generator) -> Tensor:  # fmt: skip
+                generator: torch.Generator, base: Tensor | None = None) -> Tensor:  # fmt: skip
     """Per tick, the mean distance the prediction moves per unit step of the latent along
-    ``directions`` random unit directions of size ``epsilon``, (steps,)."""
-    base = decode(z)
+    ``directions`` random unit directions of size ``epsilon``, (steps,); ``base``: ``decode(z)``
+    where the caller has it."""
+    base = decode(z) if base is None else base
     total = torch.zeros(base.shape[1], dtype=torch.float64)
     for _ in range(directions):
         u = torch.randn(z.shape, generator=generator)
@@ -147,13 +141,15 @@ def latent_gain(decode: Decode, z: Tensor, epsilon: float, directions: int,
 
 
 def weight_gain(decode: Decode, decoder: nn.Module, z: Tensor, epsilon: float,
-                directions: int, generator: torch.Generator) -> Tensor:  # fmt: skip
+                directions: int, generator: torch.Generator,
+                base: Tensor | None = None) -> Tensor:  # fmt: skip
     """Per tick, the mean distance the prediction moves when each of ``decoder``'s parameter
     tensors is displaced along a random direction by ``epsilon`` times its norm, over
-    ``epsilon``, (steps,); the weights are restored afterwards."""
+    ``epsilon``, (steps,); the weights are restored afterwards. ``base`` as for
+    :func:`latent_gain`."""
     params = [p for p in decoder.parameters() if p.numel()]
     with torch.no_grad():  # the weights are moved in place
-        base = decode(z)
+        base = decode(z) if base is None else base
         total = torch.zeros(base.shape[1], dtype=torch.float64)
         for _ in range(directions):
             saved = [p.detach().clone() for p in params]
@@ -186,11 +182,12 @@ def _decoder_numbers(
             sample=False,
         )
         z = out.mean.float()
-        hidden = decode.readout_input(z).double()
+        pred, hidden = decode.with_readout_input(z)
+        hidden = hidden.double()
         per_tick = {
-            "latent_gain": latent_gain(decode, z, epsilon, directions, generator).numpy(),
+            "latent_gain": latent_gain(decode, z, epsilon, directions, generator, pred).numpy(),
             "weight_gain": weight_gain(
-                decode, net.decoder, z, epsilon, directions, generator
+                decode, net.decoder, z, epsilon, directions, generator, pred
             ).numpy(),
             "hidden_spread": (hidden - hidden.mean(dim=0))
             .square()
@@ -199,13 +196,13 @@ def _decoder_numbers(
             .sqrt()
             .numpy(),
         }
-        return decode(z).numpy(), per_tick
+        return pred.numpy(), per_tick
 
 
 def tick_sensitivity(
     demos_path: str | Path,
     checkpoint: str | Path,
-    epsilon: float = 1e-3,
+    epsilon: float = DEFAULT_EPSILON,
     directions: int = 8,
     limit: int | None = None,
     seed: int = 0,
@@ -250,12 +247,11 @@ def tick_sensitivity(
     target, before = positions[:, k:], positions[:, k - 1]
     result: dict[str, float] = {}
     ticks_of = common_ticks(primitive[:, k:], tuple(model.spec.primitive_names))
+    speed, demonstrated = tick_speed(pred, before), tick_speed(target, before)
     for name, ticks in ticks_of.items():
         bias, start = error_split(pred[:, ticks], target[:, ticks])
         result[f"bias_cm/{name}"] = bias
         result[f"start_cm/{name}"] = start
-    speed, demonstrated = tick_speed(pred, before), tick_speed(target, before)
-    for name, ticks in ticks_of.items():
         if demonstrated[ticks].mean() > 0:  # a primitive the demos hold still has no ratio
             result[f"speed_ratio/{name}"] = float(speed[ticks].mean() / demonstrated[ticks].mean())
     for key in ("latent_gain", "weight_gain"):
