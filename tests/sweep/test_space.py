@@ -21,6 +21,7 @@ from hdril.sweep.space import (
 
 ROOT = Path(__file__).resolve().parents[2]
 SPACES = sorted((ROOT / "sweeps").glob("*/*.yaml"))
+RECIPE_SPACES = sorted((ROOT / "sweeps").glob("*/recipe/*.yaml"))
 LR = "model.init_args.encoder_lr"
 
 # The paper's appendix, Table 1, "Parameters Searched" column, transcribed: one range per task
@@ -72,6 +73,37 @@ def test_space_file_has_table_1_ranges(path: Path, monkeypatch: pytest.MonkeyPat
     assert space.default_study_name() == f"{path.parent.name}-{path.stem}"
     # Every searched key is a real argument of the model, at both ends of its range.
     check_config_keys(space)
+
+
+@pytest.mark.parametrize("path", RECIPE_SPACES, ids=lambda p: f"{p.parents[1].name}/{p.stem}")
+def test_recipe_space_searches_arguments_fit_accepts(
+    path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(ROOT)
+    space = load_space(path.relative_to(ROOT))
+    task = path.parents[1].name
+    assert space.base == f"conf/{task}/{Path(space.base).name}"
+    assert space.study is not None and space.study.startswith(f"{task}-recipe-")
+    check_config_keys(space)
+
+
+def test_ode_recipe_space_is_the_single_one_with_odes_own_parts(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.chdir(ROOT)
+
+    def params(name: str) -> dict[str, dict[str, Any]]:
+        space = load_space(f"sweeps/table_lift/recipe/{name}.yaml")
+        return {p.key: p.as_dict() for p in space.params}
+
+    single, ode = params("single"), params("ode")
+    own = {f"model.init_args.{k}" for k in ("encoder_fc_layers", "decoder_fc_layers")}
+    own.add("model.init_args.ode_step_size")
+    assert single.keys() - ode.keys() == {"model.init_args.decoder_input"}  # no recurrent input
+    assert ode.keys() - single.keys() == own
+    assert all(ode[k] == single[k] for k in single.keys() & ode.keys())
+    # the read-out depths: Table 1's single (19), the Multi family's (5) and the shortest tried
+    assert ode["model.init_args.decoder_fc_layers"]["choices"] == [2, 5, 19]
 
 
 def _space(**fields: Any) -> dict[str, Any]:
