@@ -18,6 +18,7 @@ from hdril.eval.start_dependence import common_ticks
 from hdril.eval.tick_sensitivity import (
     Decoding,
     error_split,
+    field_rates,
     latent_gain,
     tick_sensitivity,
     tick_speed,
@@ -83,6 +84,26 @@ def test_the_weight_gain_of_a_linear_map_follows_its_norm_and_leaves_it_unchange
     gain = weight_gain(decode, linear, z, 1e-2, 3, torch.Generator().manual_seed(0))
     assert gain.numpy() == pytest.approx([2.0 * (3.0 + 1.0) / 2], rel=1e-5)
     assert linear.weight.item() == -2.0
+
+
+def test_field_rates_are_the_fields_magnitudes_at_each_ticks_states() -> None:
+    class Tanh(nn.Module):
+        def forward(self, t: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+            return torch.tanh(h)
+
+    states = torch.zeros(2, 3, 4)  # tick 1 at rest, tick 2 saturated, tick 3 half of each
+    states[:, 1] = 10.0
+    states[:, 2, :2], states[:, 2, 2:] = 10.0, -0.5
+    rate, saturated = field_rates(Tanh(), states)
+    expected = [0.0, np.tanh(10.0), (np.tanh(10.0) + np.tanh(0.5)) / 2]
+    np.testing.assert_allclose(rate, expected, rtol=1e-6)
+    np.testing.assert_array_equal(saturated, [0.0, 1.0, 0.5])
+
+    class Clock(nn.Module):  # a field that reads the time is given each state's own tick
+        def forward(self, t: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+            return torch.zeros_like(h) - t / 10
+
+    np.testing.assert_allclose(field_rates(Clock(), states)[0], [0.1, 0.2, 0.3], rtol=1e-6)
 
 
 def test_a_trained_single_model_is_measured_and_bad_requests_refused(
@@ -171,6 +192,21 @@ def test_the_read_out_input_is_what_the_read_out_turns_into_the_prediction(
     out = tick_sensitivity(table_lift_test, ckpt, directions=1)
     assert len([k for k in out if k.startswith("weight_gain/")]) == 6
     assert all(np.isfinite(v) and v >= 0 for v in out.values())
+    fields = {k: v for k, v in out.items() if k.startswith("field_")}
+    if name == "ode":  # the rates of the ODE's own field at the states its read-out read
+        assert len(fields) == 12 and all(v <= 1.0 for v in fields.values())
+        k = model.spec.observed
+        with torch.no_grad():
+            mean = model.run_net(
+                net, model.normalize(states[:, :k].float()), None, decode.steps,
+                teacher_forcing=False, sample=False,
+            ).mean  # fmt: skip
+            rate, _ = field_rates(net.decoder.field, decode.with_readout_input(mean.float())[1])
+        primitive = open_dataset(table_lift_test).load(("primitive",)).primitive[:, k:]
+        ticks = common_ticks(primitive, tuple(model.spec.primitive_names))["retract"]
+        assert fields["field_rate/retract"] == pytest.approx(float(rate[ticks].mean()), rel=1e-5)
+    else:
+        assert not fields  # a GRU decoder has no field
 
 
 def test_the_average_trajectory_errs_by_the_demos_own_spread_and_has_no_decoder(

@@ -25,7 +25,13 @@ in one norm, cm):
   read-out stack reads them (a GRU's outputs, an ODE's integrated state): the root mean square
   distance from their mean over the starts, relative to the same at the first primitive's
   ticks. Where the demonstrations converge, a decoder that does not bring its states together
-  leaves the read-out to map distinct states onto one pose.
+  leaves the read-out to map distinct states onto one pose;
+- ``field_rate/<primitive>`` and ``field_saturated/<primitive>``, for a decoder that integrates
+  a vector field (ODE): the field's output at the states the read-out reads, i.e. how fast each
+  state coordinate moves per tick, as the mean of its magnitude and as the share of
+  coordinates within 1 % of ``FIELD_BOUND`` (the field's closing tanh bounds every coordinate's
+  rate at 1 per tick). Near the bound, a state that must move faster cannot; well below it, a
+  lag is not that bound's doing.
 
 Predictions decode the latent's mean in float32 through the decoder's modules (not the fused
 training path, not the samples ``hdril evaluate`` draws). The gains are finite differences, so
@@ -53,6 +59,8 @@ from hdril.models.metrics import METRES_TO_CM
 from hdril.models.net import DynamicsNet
 
 DEFAULT_EPSILON = 1e-3  # the finite differences' step, latent units or a fraction of a norm
+FIELD_BOUND = 1.0  # |dh/dt| per coordinate of hdril.models.ode.VectorField (its output tanh)
+SATURATED = 0.99  # a coordinate's rate this close to the bound counts as saturated
 
 
 def error_split(pred: np.ndarray, target: np.ndarray) -> tuple[float, float]:
@@ -164,12 +172,23 @@ def weight_gain(decode: Decode, decoder: nn.Module, z: Tensor, epsilon: float,
     return total / directions
 
 
+def field_rates(field: nn.Module, states: Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """Per tick (steps,): the mean magnitude of ``field(t, h)`` over starts and coordinates at
+    the states (N, steps, H) of ticks t = 1 ... steps, and the share of those magnitudes at or
+    above ``SATURATED`` of ``FIELD_BOUND``."""
+    rates = torch.stack(
+        [field(torch.tensor(float(t + 1)), h) for t, h in enumerate(states.unbind(1))], dim=1
+    ).abs().double()  # fmt: skip
+    saturated = (rates >= SATURATED * FIELD_BOUND).double()
+    return rates.mean(dim=(0, 2)).numpy(), saturated.mean(dim=(0, 2)).numpy()
+
+
 def _decoder_numbers(
     model: DynamicsModel, net: DynamicsNet, states: Tensor, epsilon: float, directions: int,
     seed: int,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:  # fmt: skip
     """The prediction (N, steps, D) in cm from the latent's mean and, per tick, the gains and
-    the read-out input's between-start spread."""
+    the read-out input's between-start spread (and an ODE field's rates there)."""
     decode = Decoding(model, net, states)
     generator = torch.Generator().manual_seed(seed)
     with torch.no_grad():
@@ -196,6 +215,10 @@ def _decoder_numbers(
             .sqrt()
             .numpy(),
         }
+        field = getattr(net.decoder, "field", None)
+        if isinstance(field, nn.Module):
+            rate, saturated = field_rates(field, hidden.float())
+            per_tick["field_rate"], per_tick["field_saturated"] = rate, saturated
         return pred.numpy(), per_tick
 
 
@@ -254,7 +277,7 @@ def tick_sensitivity(
         result[f"start_cm/{name}"] = start
         if demonstrated[ticks].mean() > 0:  # a primitive the demos hold still has no ratio
             result[f"speed_ratio/{name}"] = float(speed[ticks].mean() / demonstrated[ticks].mean())
-    for key in ("latent_gain", "weight_gain"):
+    for key in ("latent_gain", "weight_gain", "field_rate", "field_saturated"):
         for name, ticks in ticks_of.items():
             if key in per_tick:
                 result[f"{key}/{name}"] = float(per_tick[key][ticks].mean())
