@@ -29,9 +29,9 @@ in one norm, cm):
 - ``field_rate/<primitive>`` and ``field_saturated/<primitive>``, for a decoder that integrates
   a vector field (ODE): the field's output at the states the read-out reads, i.e. how fast each
   state coordinate moves per tick, as the mean of its magnitude and as the share of
-  coordinates within 1 % of ``FIELD_BOUND`` (the field's closing tanh bounds every coordinate's
-  rate at 1 per tick). Near the bound, a state that must move faster cannot; well below it, a
-  lag is not that bound's doing.
+  coordinates within 1 % of ``hdril.models.ode.FIELD_BOUND`` (the closing tanh bounds every
+  coordinate's rate at 1 per tick). Near the bound, a state that must move faster cannot;
+  well below it, a lag is not that bound's doing.
 
 Predictions decode the latent's mean in float32 through the decoder's modules (not the fused
 training path, not the samples ``hdril evaluate`` draws). The gains are finite differences, so
@@ -57,9 +57,9 @@ from hdril.models.base import DynamicsModel
 from hdril.models.loading import load_checkpoint
 from hdril.models.metrics import METRES_TO_CM
 from hdril.models.net import DynamicsNet
+from hdril.models.ode import FIELD_BOUND
 
 DEFAULT_EPSILON = 1e-3  # the finite differences' step, latent units or a fraction of a norm
-FIELD_BOUND = 1.0  # |dh/dt| per coordinate of hdril.models.ode.VectorField (its output tanh)
 SATURATED = 0.99  # a coordinate's rate this close to the bound counts as saturated
 
 
@@ -202,22 +202,18 @@ def _decoder_numbers(
         )
         z = out.mean.float()
         pred, hidden = decode.with_readout_input(z)
-        hidden = hidden.double()
+        wide = hidden.double()
+        centred = wide - wide.mean(dim=0)
         per_tick = {
             "latent_gain": latent_gain(decode, z, epsilon, directions, generator, pred).numpy(),
             "weight_gain": weight_gain(
                 decode, net.decoder, z, epsilon, directions, generator, pred
             ).numpy(),
-            "hidden_spread": (hidden - hidden.mean(dim=0))
-            .square()
-            .sum(dim=-1)
-            .mean(dim=0)
-            .sqrt()
-            .numpy(),
+            "hidden_spread": centred.square().sum(dim=-1).mean(dim=0).sqrt().numpy(),
         }
         field = getattr(net.decoder, "field", None)
         if isinstance(field, nn.Module):
-            rate, saturated = field_rates(field, hidden.float())
+            rate, saturated = field_rates(field, hidden)
             per_tick["field_rate"], per_tick["field_saturated"] = rate, saturated
         return pred.numpy(), per_tick
 

@@ -78,11 +78,15 @@ def _fixed_grid(f: Field, y0: Tensor, steps: int, step_size: float, solver: str)
     return torch.stack(out, dim=1)
 
 
+FIELD_BOUND = 1.0  # |dh/dt| per coordinate of a VectorField: its closing tanh
+
+
 class VectorField(nn.Module):
     """dh/dt = f(h): time-invariant, as in the paper.
 
-    tanh inside and on the output bound |dh/dt| by 1 per tick, so the state can drift at most
-    linearly over a 130-tick demo; an unbounded ReLU field grew exponentially (loss ~1e6 at init).
+    tanh inside and on the output bound |dh/dt| by ``FIELD_BOUND`` per tick, so the state can
+    drift at most linearly over a 130-tick demo; an unbounded ReLU field grew exponentially
+    (loss ~1e6 at init).
     """
 
     def __init__(self, hidden: int, layers: int) -> None:
