@@ -12,6 +12,7 @@ from hdril.data.datamodule import DemoDataModule
 from hdril.errors import HdrilError
 from hdril.models import variants as V
 from hdril.models.base import DynamicsModel
+from tests.models.checkpoints import save_bare_checkpoint
 
 TINY = {"hidden_size": 12, "encoder_fc_layers": 2, "decoder_fc_layers": 2}
 SINGLE = [V.GruGru, V.Res, V.Int, V.ResInt, V.ODE]
@@ -187,15 +188,7 @@ def test_ode_adaptive_solver_and_reload(table_lift_train: Path, tmp_path: Path) 
     dm = _data(table_lift_train, V.ODE)
     model = V.ODE(data=dm.spec_dict, ode_solver="bosh3", ode_rtol=1e-2, ode_atol=1e-3, **TINY)
     states = next(iter(dm.train_dataloader()))["states"]
-    ckpt = tmp_path / "ode.ckpt"
-    torch.save(
-        {
-            "state_dict": model.state_dict(),
-            "hyper_parameters": dict(model.hparams),
-            "pytorch-lightning_version": L.__version__,
-        },
-        ckpt,
-    )
+    ckpt = save_bare_checkpoint(model, tmp_path / "ode.ckpt")
     loaded = V.ODE.load_from_checkpoint(ckpt)
     assert loaded.hparams.ode_solver == "bosh3"
     with torch.no_grad():
@@ -323,15 +316,8 @@ def test_a_checkpoint_with_ignored_graph_options_still_loads(
     its checkpoint loads as it was, with a warning."""
     dm = _data(table_lift_train, V.GruGru)
     model = V.GruGru(data=dm.spec_dict, **TINY)
-    ckpt = tmp_path / "old.ckpt"
-    torch.save(
-        {
-            "state_dict": model.state_dict(),
-            "hyper_parameters": dict(model.hparams) | {"gat_heads": 2},
-            "pytorch-lightning_version": L.__version__,
-        },
-        ckpt,
-    )
+    hparams = dict(model.hparams) | {"gat_heads": 2}
+    ckpt = save_bare_checkpoint(model, tmp_path / "old.ckpt", hparams)
     with pytest.warns(UserWarning, match="gat_heads=2 would have no effect"):
         loaded = V.GruGru.load_from_checkpoint(ckpt, weights_only=True)
     assert loaded.hparams.gat_heads == 2

@@ -302,13 +302,19 @@ def decode_gru(
     return out
 
 
-def fused_field(field: nn.Module, dtype: torch.dtype) -> Callable[[Tensor, Tensor], Tensor]:
+def fused_field(
+    field: nn.Module,
+    dtype: torch.dtype,
+    time_input: Callable[[Tensor, Tensor], Tensor] | None = None,
+) -> Callable[[Tensor, Tensor], Tensor]:
     """An ODE vector field ``f(t, h)`` (a Sequential of Linear and activations) with weights
-    cast once; the state ``h`` (B, H) stays float32."""
+    cast once; the state ``h`` (B, H) stays float32. ``time_input(t, h)``, where given, builds
+    the network's input from the time and the state."""
     run = stacked_stack([field], dtype, float32_output=False)  # inside the solver loop
 
     def f(t: Tensor, h: Tensor) -> Tensor:
-        return run(h.unsqueeze(0)).float().squeeze(0)
+        x = h if time_input is None else time_input(t, h)
+        return run(x.unsqueeze(0)).float().squeeze(0)
 
     return f
 

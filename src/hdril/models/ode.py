@@ -1,9 +1,11 @@
-"""ODE decoder: the latent evolves under a learned time-invariant vector field (torchdiffeq).
+"""ODE decoder: the latent evolves under a learned vector field (torchdiffeq).
 
 Replaces the decoder GRU (paper App. Fig. 5; it did no better there, since primitive transitions
 are discrete). Time is counted in ticks; the hidden state at t = 1, 2, ... goes through the
 same kind of FC output stack as the GRU decoder. Fixed-step solvers use ``step_size``,
-adaptive ones ``rtol``/``atol``.
+adaptive ones ``rtol``/``atol``. The paper's field is time-invariant; ``field_time`` lets it
+also read the tick, so its speed can change along the demo without the state having to encode
+where along it it is.
 """
 
 from __future__ import annotations
@@ -79,22 +81,31 @@ def _fixed_grid(f: Field, y0: Tensor, steps: int, step_size: float, solver: str)
 
 
 FIELD_BOUND = 1.0  # |dh/dt| per coordinate of a VectorField: its closing tanh
+TIME_SCALE = 100.0  # ticks per unit of a time-reading field's time input: a demo's order
+
+
+def with_time(t: Tensor | float, h: Tensor) -> Tensor:
+    """``h`` (B, H) with the field's time input, ``t / TIME_SCALE``, appended: (B, H + 1)."""
+    tick = torch.as_tensor(t, dtype=h.dtype, device=h.device) / TIME_SCALE
+    return torch.cat([h, tick.expand(*h.shape[:-1], 1)], dim=-1)
 
 
 class VectorField(nn.Module):
-    """dh/dt = f(h): time-invariant, as in the paper.
+    """dh/dt = f(h), time-invariant as in the paper, or f(h, t) with ``time=True``.
 
     tanh inside and on the output bound |dh/dt| by ``FIELD_BOUND`` per tick, so the state can
     drift at most linearly over a 130-tick demo; an unbounded ReLU field grew exponentially
     (loss ~1e6 at init).
     """
 
-    def __init__(self, hidden: int, layers: int) -> None:
+    def __init__(self, hidden: int, layers: int, time: bool = False) -> None:
         super().__init__()
-        self.net = nn.Sequential(mlp(hidden, hidden, hidden, layers, "tanh"), nn.Tanh())
+        self.time = time
+        width = hidden + 1 if time else hidden
+        self.net = nn.Sequential(mlp(width, hidden, hidden, layers, "tanh"), nn.Tanh())
 
     def forward(self, t: Tensor, h: Tensor) -> Tensor:
-        return self.net(h)
+        return self.net(with_time(t, h) if self.time else h)
 
 
 class ODEDecoder(nn.Module):
@@ -110,11 +121,12 @@ class ODEDecoder(nn.Module):
         rtol: float = 1e-3,
         atol: float = 1e-4,
         fc_init: FcInit = "torch",
+        field_time: bool = False,
     ) -> None:
         super().__init__()
         if solver not in FIXED_SOLVERS + ADAPTIVE_SOLVERS:
             raise ValueError(f"unknown ODE solver {solver!r}")
-        self.field = VectorField(hidden, field_layers)
+        self.field = VectorField(hidden, field_layers, time=field_time)
         self.fc = mlp(hidden, hidden, num_features, fc_layers, activation, fc_init)
         self.solver = solver
         self.options = {"step_size": step_size} if solver in FIXED_SOLVERS else None
@@ -138,7 +150,7 @@ class ODEDecoder(nn.Module):
         field's weight gradients taken once over all solver evaluations; the ODE state and the
         returned states (B, steps, F) are float32."""
         z = z.float()
-        field = fused_field(self.field.net, dtype)
+        field = fused_field(self.field.net, dtype, with_time if self.field.time else None)
         t = torch.arange(steps + 1, dtype=z.dtype, device=z.device)
         if self.solver in _FIXED_STEPS and self.options is not None:
             states = _fixed_grid(field, z, steps, self.options["step_size"], self.solver)

@@ -21,6 +21,9 @@ class ODE(DynamicsModel):
         ode_rtol: relative tolerance of adaptive solvers.
         ode_atol: absolute tolerance of adaptive solvers.
         ode_field_layers: Linear layers of the vector field.
+        ode_field_time: the field also reads the tick (``hdril.models.ode.TIME_SCALE`` ticks
+            per unit), so it can speed up or slow down along the demo; the paper's field is
+            time-invariant (False).
     """
 
     def __init__(
@@ -30,6 +33,7 @@ class ODE(DynamicsModel):
         ode_rtol: float = 1e-3,
         ode_atol: float = 1e-4,
         ode_field_layers: int = 2,
+        ode_field_time: bool = False,
         **kwargs: Any,
     ) -> None:
         if ode_solver not in FIXED_SOLVERS + ADAPTIVE_SOLVERS:
@@ -59,4 +63,5 @@ class ODE(DynamicsModel):
             rtol=hp.ode_rtol,
             atol=hp.ode_atol,
             fc_init=hp.get("fc_init", "torch"),
+            field_time=hp.get("ode_field_time", False),
         )
