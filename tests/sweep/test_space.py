@@ -87,16 +87,18 @@ def test_recipe_space_searches_arguments_fit_accepts(
     check_config_keys(space)
 
 
+def _recipe_params(name: str) -> dict[str, dict[str, Any]]:
+    """Table lift's recipe space NAME (run from the repository root), by parameter key."""
+    space = load_space(f"sweeps/table_lift/recipe/{name}.yaml")
+    return {p.key: p.as_dict() for p in space.params}
+
+
 def test_ode_recipe_space_is_the_single_one_with_odes_own_parts(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     monkeypatch.chdir(ROOT)
 
-    def params(name: str) -> dict[str, dict[str, Any]]:
-        space = load_space(f"sweeps/table_lift/recipe/{name}.yaml")
-        return {p.key: p.as_dict() for p in space.params}
-
-    single, ode = params("single"), params("ode")
+    single, ode = _recipe_params("single"), _recipe_params("ode")
     own = {f"model.init_args.{k}" for k in ("encoder_fc_layers", "decoder_fc_layers")}
     own.add("model.init_args.ode_step_size")
     assert single.keys() - ode.keys() == {"model.init_args.decoder_input"}  # no recurrent input
@@ -104,6 +106,21 @@ def test_ode_recipe_space_is_the_single_one_with_odes_own_parts(
     assert all(ode[k] == single[k] for k in single.keys() & ode.keys())
     # the read-out depths: Table 1's single (19), the Multi family's (5) and the shortest tried
     assert ode["model.init_args.decoder_fc_layers"]["choices"] == [2, 5, 19]
+
+
+def test_single_depth_space_is_the_single_one_with_the_fc_depths(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.chdir(ROOT)
+
+    single, depth = _recipe_params("single"), _recipe_params("single_depth")
+    fc = {f"model.init_args.{k}_fc_layers" for k in ("encoder", "decoder")}
+    assert depth.keys() - single.keys() == fc
+    assert single.keys() <= depth.keys()
+    assert all(depth[k] == single[k] for k in single)
+    # Table 1's single depths (18 / 19) and the Multi family's (3 / 5) are both reachable
+    assert {3, 18} <= set(depth["model.init_args.encoder_fc_layers"]["choices"])
+    assert {5, 19} <= set(depth["model.init_args.decoder_fc_layers"]["choices"])
 
 
 def _space(**fields: Any) -> dict[str, Any]:
