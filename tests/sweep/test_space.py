@@ -93,32 +93,34 @@ def _recipe_params(name: str) -> dict[str, dict[str, Any]]:
     return {p.key: p.as_dict() for p in space.params}
 
 
-def test_ode_recipe_space_is_the_single_one_with_odes_own_parts(
+FC_DEPTHS = {f"model.init_args.{k}_fc_layers" for k in ("encoder", "decoder")}
+
+
+@pytest.mark.parametrize(
+    ("name", "dropped", "added"),
+    [
+        # ODE has no recurrent input to choose, and a solver step of its own
+        ("ode", {"model.init_args.decoder_input"}, FC_DEPTHS | {"model.init_args.ode_step_size"}),
+        ("single_depth", set(), FC_DEPTHS),
+    ],
+)
+def test_a_variant_space_is_the_single_one_with_its_own_parts(
+    monkeypatch: pytest.MonkeyPatch, name: str, dropped: set[str], added: set[str]
+) -> None:
+    monkeypatch.chdir(ROOT)
+    single, space = _recipe_params("single"), _recipe_params(name)
+    assert single.keys() - space.keys() == dropped
+    assert space.keys() - single.keys() == added
+    assert all(space[k] == single[k] for k in single.keys() & space.keys())
+
+
+def test_the_variant_spaces_reach_table_1s_depths_and_the_multi_familys(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     monkeypatch.chdir(ROOT)
-
-    single, ode = _recipe_params("single"), _recipe_params("ode")
-    own = {f"model.init_args.{k}" for k in ("encoder_fc_layers", "decoder_fc_layers")}
-    own.add("model.init_args.ode_step_size")
-    assert single.keys() - ode.keys() == {"model.init_args.decoder_input"}  # no recurrent input
-    assert ode.keys() - single.keys() == own
-    assert all(ode[k] == single[k] for k in single.keys() & ode.keys())
+    ode, depth = _recipe_params("ode"), _recipe_params("single_depth")
     # the read-out depths: Table 1's single (19), the Multi family's (5) and the shortest tried
     assert ode["model.init_args.decoder_fc_layers"]["choices"] == [2, 5, 19]
-
-
-def test_single_depth_space_is_the_single_one_with_the_fc_depths(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    monkeypatch.chdir(ROOT)
-
-    single, depth = _recipe_params("single"), _recipe_params("single_depth")
-    fc = {f"model.init_args.{k}_fc_layers" for k in ("encoder", "decoder")}
-    assert depth.keys() - single.keys() == fc
-    assert single.keys() <= depth.keys()
-    assert all(depth[k] == single[k] for k in single)
-    # Table 1's single depths (18 / 19) and the Multi family's (3 / 5) are both reachable
     assert {3, 18} <= set(depth["model.init_args.encoder_fc_layers"]["choices"])
     assert {5, 19} <= set(depth["model.init_args.decoder_fc_layers"]["choices"])
 

@@ -305,15 +305,15 @@ def decode_gru(
 def fused_field(
     field: nn.Module,
     dtype: torch.dtype,
-    time_input: Callable[[Tensor, Tensor], Tensor] | None = None,
+    net_input: Callable[[Tensor, Tensor], Tensor] | None = None,
 ) -> Callable[[Tensor, Tensor], Tensor]:
     """An ODE vector field ``f(t, h)`` (a Sequential of Linear and activations) with weights
-    cast once; the state ``h`` (B, H) stays float32. ``time_input(t, h)``, where given, builds
-    the network's input from the time and the state."""
+    cast once; the state ``h`` (B, H) stays float32. ``net_input(t, h)``, where given, builds
+    the network's input from the time and the state (default: the state alone)."""
     run = stacked_stack([field], dtype, float32_output=False)  # inside the solver loop
 
     def f(t: Tensor, h: Tensor) -> Tensor:
-        x = h if time_input is None else time_input(t, h)
+        x = h if net_input is None else net_input(t, h)
         return run(x.unsqueeze(0)).float().squeeze(0)
 
     return f

@@ -104,8 +104,12 @@ class VectorField(nn.Module):
         width = hidden + 1 if time else hidden
         self.net = nn.Sequential(mlp(width, hidden, hidden, layers, "tanh"), nn.Tanh())
 
+    def net_input(self, t: Tensor | float, h: Tensor) -> Tensor:
+        """What ``net`` reads at time ``t`` and state ``h`` (B, H)."""
+        return with_time(t, h) if self.time else h
+
     def forward(self, t: Tensor, h: Tensor) -> Tensor:
-        return self.net(with_time(t, h) if self.time else h)
+        return self.net(self.net_input(t, h))
 
 
 class ODEDecoder(nn.Module):
@@ -150,7 +154,7 @@ class ODEDecoder(nn.Module):
         field's weight gradients taken once over all solver evaluations; the ODE state and the
         returned states (B, steps, F) are float32."""
         z = z.float()
-        field = fused_field(self.field.net, dtype, with_time if self.field.time else None)
+        field = fused_field(self.field.net, dtype, self.field.net_input)
         t = torch.arange(steps + 1, dtype=z.dtype, device=z.device)
         if self.solver in _FIXED_STEPS and self.options is not None:
             states = _fixed_grid(field, z, steps, self.options["step_size"], self.solver)
